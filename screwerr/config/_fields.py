@@ -21,7 +21,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Annotated, Any, Iterable, NoReturn, Union
 
-from pydantic import PlainSerializer, PlainValidator, conlist
+from pydantic import (BaseModel, ConfigDict, PlainSerializer, PlainValidator, conlist,
+                      model_validator)
 from pydantic_core import PydanticCustomError
 
 from ..errors import UnitError
@@ -306,3 +307,24 @@ PosInt = Annotated[int, PlainValidator(_plain(_int_at_least(1)), json_schema_inp
 NonNegInt = Annotated[int, PlainValidator(_plain(_int_at_least(0)), json_schema_input_type=int),
                       _AS_INT]
 Text = Annotated[str, PlainValidator(_plain(_name), json_schema_input_type=str), _AS_STR]
+
+
+class Model(BaseModel):
+    """Common settings: unknown keys are errors, with a did-you-mean."""
+
+    model_config = ConfigDict(extra="forbid", arbitrary_types_allowed=True,
+                              validate_default=False)
+
+    @model_validator(mode="before")
+    @classmethod
+    def _known_keys(cls, data: Any) -> Any:
+        if isinstance(data, dict):
+            allowed = list(cls.model_fields)
+            for key in data:
+                if key not in allowed:
+                    fail(unknown_key_message(key, allowed), key if isinstance(key, str)
+                         else str(key))
+        elif not isinstance(data, BaseModel):
+            fail(f"expected a mapping of keys ({', '.join(cls.model_fields)}), "
+                 f"got {describe(data)}")
+        return data

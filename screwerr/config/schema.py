@@ -34,6 +34,7 @@ from ._fields import (CONTEXT, Angle, Context, Frequency, Length, NonNegInt, Non
                       NumOrStr, PosInt, PositiveTime, Problem, Screw, Text, Vec3, Vec3Angle,
                       Vec3Length, _plain, band, context, fail, names_short,
                       quantity, raise_problem, text, unknown, unknown_key_message)
+from ._fields import Model as _Model
 
 __all__ = [
     "Units", "Placement", "Joint", "SerialMechanism", "Mechanism",
@@ -67,27 +68,6 @@ _NAME_CHARS = set("abcdefghijklmnopqrstuvwxyzABCDEFGHIJKLMNOPQRSTUVWXYZ012345678
 
 
 # -- base -----------------------------------------------------------------------------------
-class _Model(BaseModel):
-    """Common settings: unknown keys are errors, with a did-you-mean."""
-
-    model_config = ConfigDict(extra="forbid", arbitrary_types_allowed=True,
-                              validate_default=False)
-
-    @model_validator(mode="before")
-    @classmethod
-    def _known_keys(cls, data: Any) -> Any:
-        if isinstance(data, dict):
-            allowed = list(cls.model_fields)
-            for key in data:
-                if key not in allowed:
-                    fail(unknown_key_message(key, allowed), key if isinstance(key, str)
-                         else str(key))
-        elif not isinstance(data, BaseModel):
-            fail(f"expected a mapping of keys ({', '.join(cls.model_fields)}), "
-                 f"got {describe(data)}")
-        return data
-
-
 def _dist_kind(value: Any) -> str:
     if not isinstance(value, str) or value not in DIST_KINDS:
         raise Problem(unknown("distribution", value, DIST_KINDS))
