@@ -44,19 +44,9 @@ class SerialPropagator:
         self.q = np.ascontiguousarray(q, dtype=np.float64)
         self.screws = [vs for src in sources for vs in src.screws]
         self.m = len(self.screws)
-        # -- grouping of screws into inserts per factor ------------------------------
-        groups: dict[tuple[int, int, int], list[int]] = {}
-        col = 0
-        for order, src in enumerate(sources):
-            for vs in src.screws:
-                groups.setdefault((vs.slot.factor, vs.slot.index, order), []).append(col)
-                col += 1
-        self.inserts: list[list[_Insert]] = [[] for _ in chain.pieces]
-        for (f, idx, order), cols in sorted(groups.items()):
-            c = np.array(cols)
-            self.inserts[f].append(
-                _Insert(idx, c, np.stack([self.screws[j].xi for j in cols])))
-        self._compile_inserts()
+        self.program = FactorProgram(
+            chain, [(order, vs.slot, vs.xi) for order, src in enumerate(sources)
+                    for vs in src.screws])
         # -- nominal poses and tables ---------------------------------------------------
         self.nominal = chain.forward(self.q)                     # (P, 4, 4)
         self.R0 = np.ascontiguousarray(self.nominal[:, :3, :3])
@@ -65,7 +55,6 @@ class SerialPropagator:
                       np.ascontiguousarray(np.sin(self.q).T),
                       np.ascontiguousarray(self.q.T))
         self.jtype = np.array([0 if t == "R" else 1 for t in chain.joint_types], np.int8)
-        self._factors = chain.factors()
         self._J = None
         self._local = threading.local()
 
@@ -86,68 +75,14 @@ class SerialPropagator:
         return buf
 
     # -- exact -------------------------------------------------------------------------
-    def _compile_inserts(self) -> None:
-        """The factor program for :func:`kernels.assemble_factors`.
-
-        ``W`` (m, G * 6) maps screw magnitudes to the twists of the G inserts; each
-        factor becomes a row sequence (factor, 0 = constant | 1 = insert, index).
-        """
-        consts, prog, blocks = [], [], []
-        for f, pieces in enumerate(self.chain.pieces):
-            start, const = 0, np.eye(4)
-            for ins in self.inserts[f]:
-                for pc in pieces[start:ins.index]:
-                    const = const @ pc
-                start = ins.index
-                if not np.array_equal(const, np.eye(4)):
-                    prog.append((f, 0, len(consts)))
-                    consts.append(const)
-                prog.append((f, 1, len(blocks)))
-                blocks.append(ins)
-                const = np.eye(4)
-            for pc in pieces[start:]:
-                const = const @ pc
-            prog.append((f, 0, len(consts)))
-            consts.append(const)
-        W = np.zeros((self.m, 6 * len(blocks)))
-        for g, ins in enumerate(blocks):
-            W[ins.cols, 6 * g:6 * g + 6] = ins.xis
-        self._W = W
-        self._n_inserts = len(blocks)
-        self._consts = np.ascontiguousarray(np.stack(consts)[:, :3, :])
-        self._prog = np.array(prog, dtype=np.int64).reshape(-1, 3)
-
     def perturbed_factors(self, delta: np.ndarray, out: np.ndarray | None = None
                           ) -> np.ndarray:
         """Per-sample fixed factors (top three rows), delta (S, m) -> (S, n + 1, 3, 4)."""
-        S = delta.shape[0]
-        tw = self._scratch("tw", (S, self._n_inserts * 6))
-        np.matmul(delta, self._W, out=tw)
-        if out is None:
-            out = np.empty((S, len(self.chain.pieces), 3, 4))
-        kernels.assemble_factors(tw.reshape(S, self._n_inserts, 6), self._consts,
-                                 self._prog, out)
-        return out
+        return self.program.perturbed_factors(delta, out)
 
     def perturbed_factors_reference(self, delta: np.ndarray) -> np.ndarray:
         """Per-sample fixed factors by numpy products and ``lie.exp_se3``: (S, n + 1, 4, 4)."""
-        S = delta.shape[0]
-        out = np.broadcast_to(self._factors, (S,) + self._factors.shape).copy()
-        for f, inserts in enumerate(self.inserts):
-            if not inserts:
-                continue
-            pieces = self.chain.pieces[f]
-            acc = np.broadcast_to(np.eye(4), (S, 4, 4))
-            start = 0
-            for ins in inserts:
-                for pc in pieces[start:ins.index]:
-                    acc = acc @ pc
-                start = ins.index
-                acc = acc @ lie.exp_se3(delta[:, ins.cols] @ ins.xis)
-            for pc in pieces[start:]:
-                acc = acc @ pc
-            out[:, f] = acc
-        return out
+        return self.program.perturbed_factors_reference(delta)
 
     def exact(self, delta: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
         """Exact errors, delta (S, m) -> (S, P, 8) (compiled kernel)."""
@@ -203,6 +138,95 @@ class SerialPropagator:
         np.matmul(delta, self.jacobian_matrix, out=G)
         kernels.linear_finish(G.reshape(S, self.n_poses, 6), out)
         return out
+
+
+class FactorProgram:
+    """The per-sample fixed factors of one chain with virtual screws inserted.
+
+    screws: ``(order, slot, xi)`` per column of ``delta``; inserts at one slot go in
+    ``order`` (the tolerance entry), each ``exp(sum_j delta_j xi_j)`` over its columns.
+    """
+
+    def __init__(self, chain: SerialChain, screws) -> None:
+        self.chain = chain
+        self.m = len(screws)
+        self._factors = chain.factors()
+        self._local = threading.local()
+        groups: dict[tuple[int, int, int], list[int]] = {}
+        for col, (order, slot, _) in enumerate(screws):
+            groups.setdefault((slot.factor, slot.index, order), []).append(col)
+        xis = [np.asarray(x, float) for _, _, x in screws]
+        self.inserts: list[list[_Insert]] = [[] for _ in chain.pieces]
+        for (f, idx, order), cols in sorted(groups.items()):
+            self.inserts[f].append(_Insert(idx, np.array(cols),
+                                           np.stack([xis[j] for j in cols])))
+        self._compile_inserts()
+
+    def _compile_inserts(self) -> None:
+        """The factor program for :func:`kernels.assemble_factors`.
+
+        ``W`` (m, G * 6) maps screw magnitudes to the twists of the G inserts; each
+        factor becomes a row sequence (factor, 0 = constant | 1 = insert, index).
+        """
+        consts, prog, blocks = [], [], []
+        for f, pieces in enumerate(self.chain.pieces):
+            start, const = 0, np.eye(4)
+            for ins in self.inserts[f]:
+                for pc in pieces[start:ins.index]:
+                    const = const @ pc
+                start = ins.index
+                if not np.array_equal(const, np.eye(4)):
+                    prog.append((f, 0, len(consts)))
+                    consts.append(const)
+                prog.append((f, 1, len(blocks)))
+                blocks.append(ins)
+                const = np.eye(4)
+            for pc in pieces[start:]:
+                const = const @ pc
+            prog.append((f, 0, len(consts)))
+            consts.append(const)
+        W = np.zeros((self.m, 6 * len(blocks)))
+        for g, ins in enumerate(blocks):
+            W[ins.cols, 6 * g:6 * g + 6] = ins.xis
+        self._W = W
+        self._n_inserts = len(blocks)
+        self._consts = np.ascontiguousarray(np.stack(consts)[:, :3, :])
+        self._prog = np.array(prog, dtype=np.int64).reshape(-1, 3)
+
+    def perturbed_factors(self, delta: np.ndarray, out: np.ndarray | None = None
+                          ) -> np.ndarray:
+        """Per-sample fixed factors (top three rows), delta (S, m) -> (S, n + 1, 3, 4)."""
+        S = delta.shape[0]
+        tw = getattr(self._local, "tw", None)
+        if tw is None or tw.shape != (S, self._n_inserts * 6):
+            tw = self._local.tw = np.empty((S, self._n_inserts * 6))
+        np.matmul(delta, self._W, out=tw)
+        if out is None:
+            out = np.empty((S, len(self.chain.pieces), 3, 4))
+        kernels.assemble_factors(tw.reshape(S, self._n_inserts, 6), self._consts,
+                                 self._prog, out)
+        return out
+
+    def perturbed_factors_reference(self, delta: np.ndarray) -> np.ndarray:
+        """Per-sample fixed factors by numpy products and ``lie.exp_se3``: (S, n + 1, 4, 4)."""
+        S = delta.shape[0]
+        out = np.broadcast_to(self._factors, (S,) + self._factors.shape).copy()
+        for f, inserts in enumerate(self.inserts):
+            if not inserts:
+                continue
+            pieces = self.chain.pieces[f]
+            acc = np.broadcast_to(np.eye(4), (S, 4, 4))
+            start = 0
+            for ins in inserts:
+                for pc in pieces[start:ins.index]:
+                    acc = acc @ pc
+                start = ins.index
+                acc = acc @ lie.exp_se3(delta[:, ins.cols] @ ins.xis)
+            for pc in pieces[start:]:
+                acc = acc @ pc
+            out[:, f] = acc
+        return out
+
 
 
 def error_columns(T: np.ndarray, T0: np.ndarray) -> np.ndarray:

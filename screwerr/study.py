@@ -22,7 +22,7 @@ from typing import Callable
 
 import numpy as np
 
-from . import __version__, sampling
+from . import __version__, lie, sampling
 from .checks import evaluate_checks
 from .capability import Q_HIGH, Q_LOW, Q_MID, capability
 from .contributions import contributions, long_table as contrib_table, ranking, \
@@ -42,10 +42,10 @@ class Plan:
     """Everything a run needs, validated."""
 
     cfg: object
-    chain: serial.SerialChain
+    chain: serial.SerialChain | None          # None for parallel mechanisms
     sources: list
-    trajectory: JointTrajectory
-    propagator: SerialPropagator
+    trajectory: object                        # JointTrajectory or PlatformTrajectory
+    propagator: object                        # SerialPropagator or ParallelPropagator
     samples: int
     seed: int
     method: str
@@ -58,6 +58,10 @@ class Plan:
     auto: dict | None = None          # samples: auto -> {column: widest p99 interval}
     nested: tuple[int, int] | None = None    # (units, motions) for ISO 9283
     block_size: int = sampling.BLOCK
+
+    @property
+    def parallel(self) -> bool:
+        return self.chain is None
 
     @property
     def params(self):
@@ -101,11 +105,15 @@ def prepare(cfg, *, samples: int | None = None, seed: int | None = None,
             overrides=(), xlsx: bool | None = None) -> Plan:
     """Resolve a validated config into a :class:`Plan` (raises ScrewerrError on bad input)."""
     mech = cfg.mechanism
-    chain = serial.from_config(mech)
-    sources = build_sources(cfg.tolerances, chain)
-    traj = trajectory_from_config(cfg.trajectory, chain.joint_names, chain.joint_types,
-                                  cfg.units, str(cfg.source_path))
-    prop = SerialPropagator(chain, sources, traj.q)
+    if getattr(mech, "is_parallel", False):
+        chain = None
+        sources, traj, prop = _prepare_parallel(cfg)
+    else:
+        chain = serial.from_config(mech)
+        sources = build_sources(cfg.tolerances, chain)
+        traj = trajectory_from_config(cfg.trajectory, chain.joint_names, chain.joint_types,
+                                      cfg.units, str(cfg.source_path))
+        prop = SerialPropagator(chain, sources, traj.q)
     auto = None
     nested = None
     block_size = sampling.BLOCK
@@ -143,6 +151,31 @@ def prepare(cfg, *, samples: int | None = None, seed: int | None = None,
                 cfg.sampling.method, model, out_dir, cloud_n, batch_blocks,
                 list(overrides), bool(cfg.output.xlsx if xlsx is None else xlsx), auto,
                 nested, block_size)
+
+
+def _prepare_parallel(cfg):
+    """Sources, platform trajectory and propagator of a parallel mechanism's config.
+
+    The trajectory gives tool poses (the platform frame unless ``tool:`` is set); for
+    mechanisms that take tool points (the spherical gearshift) only their positions.
+    An unreachable or singular pose is bad input (ConfigError at ``trajectory``)."""
+    from .errors import ConfigError
+    from .parallel import ParallelPropagator, PoseError
+    from .platform_trajectory import from_config as platform_trajectory
+    from .sources.parallel import build_parallel_sources
+
+    mech = cfg.mechanism.model()
+    sources = build_parallel_sources(cfg.tolerances, mech)
+    traj = platform_trajectory(cfg.trajectory, cfg.units, str(cfg.source_path))
+    if mech.pose_from_tool is not None:
+        X = mech.pose_from_tool(traj.poses[:, :3, 3])
+    else:
+        X = traj.poses @ lie.inverse(mech.tool)
+    try:
+        prop = ParallelPropagator(mech, sources, X)
+    except PoseError as exc:
+        raise ConfigError(str(exc), file=str(cfg.source_path), path="trajectory") from None
+    return sources, traj, prop
 
 
 def build_copula(cfg, params) -> sampling.GaussianCopula:
@@ -379,8 +412,10 @@ def run(plan: Plan, *, workers: int = 1,
     stats = ShardedPoseStats(P, cols, n_samples_total=plan.samples, shards=workers)
     param_names = [p.name for p in plan.params]
 
+    flag_convergence = plan.parallel and plan.model != "linear"
     cloud_schema = pa.schema([("sample", pa.int64()), ("pose", pa.int32()),
-                              ("t_s", pa.float64())] + [(c, pa.float64()) for c in cols])
+                              ("t_s", pa.float64())] + [(c, pa.float64()) for c in cols]
+                             + ([("converged", pa.bool_())] if flag_convergence else []))
     samples_schema = pa.schema([("sample", pa.int64())] +
                                [(n, pa.float64()) for n in param_names])
     cloud_units = units_from_columns(cloud_schema.names)
@@ -457,6 +492,8 @@ def run(plan: Plan, *, workers: int = 1,
                     flat = vals.reshape(S * P, len(cols))
                     for j, c in enumerate(cols):
                         data[c] = flat[:, j]
+                    if flag_convergence:
+                        data["converged"] = np.isfinite(flat[:, 0])
                     cloud_w.write(data)
                     sd = {"sample": np.arange(start, start + S)}
                     for j, n in enumerate(param_names):
@@ -510,6 +547,17 @@ def run(plan: Plan, *, workers: int = 1,
                                           for c, lim in plan.auto.items())}
         # non-finite results are left out of the statistics and counted here
         record["invalid_sample_poses"] = int(plan.samples * P - int(res["count"].sum()))
+        if flag_convergence:
+            miss = plan.samples - np.asarray(res["count"], dtype=np.int64)
+            record["convergence"] = {
+                "not_converged": int(miss.sum()),
+                "poses_affected": int((miss > 0).sum()),
+                "worst_pose": int(np.argmax(miss)) if miss.any() else None,
+                "worst_pose_not_converged": int(miss.max()) if miss.size else 0,
+                "tolerance_mm": plan.propagator.tolerance_mm,
+                "note": "samples whose perturbed forward kinematics did not converge are "
+                        "left out of every statistic and flagged converged = false in "
+                        "cloud.parquet"}
         if plan.model == "both":
             n_vals = plan.samples * P
             record["model_difference"] = {
@@ -610,9 +658,16 @@ def _summary_frame(plan: Plan, res: dict, cols: list[str]):
     data = {"pose": np.arange(plan.propagator.n_poses), "t_s": plan.trajectory.t_s,
             "x_mm": T0[:, 0, 3], "y_mm": T0[:, 1, 3], "z_mm": T0[:, 2, 3],
             "roll_rad": rpy[:, 0], "pitch_rad": rpy[:, 1], "yaw_rad": rpy[:, 2]}
-    for j, (name, jt) in enumerate(zip(plan.chain.joint_names, plan.chain.joint_types)):
-        data[f"{name}_{'rad' if jt == 'R' else 'mm'}"] = plan.trajectory.q[:, j]
+    if plan.parallel:
+        mech = plan.propagator.mech
+        for j, (name, jt) in enumerate(zip(mech.actuators, mech.actuator_types)):
+            data[f"{name}_{'rad' if jt == 'R' else 'mm'}"] = plan.propagator.q_act[:, j]
+    else:
+        for j, (name, jt) in enumerate(zip(plan.chain.joint_names, plan.chain.joint_types)):
+            data[f"{name}_{'rad' if jt == 'R' else 'mm'}"] = plan.trajectory.q[:, j]
     data["count"] = res["count"]
+    if plan.parallel and plan.model != "linear":
+        data["not_converged"] = plan.samples - np.asarray(res["count"])
     for c in cols:
         for st in STATS:
             data[f"{c}_{st}"] = res[f"{c}_{st}"]
@@ -669,14 +724,27 @@ def describe_sources(plan: Plan) -> list[dict]:
     out = []
     for src in plan.sources:
         out.append({"entry": src.entry, "label": src.label, "source": src.kind,
-                    "joints": sorted({p.joint for p in src.params},
-                                     key=plan.chain.joint_names.index),
+                    "joints": (list(dict.fromkeys(p.joint for p in src.params))
+                               if plan.parallel else
+                               sorted({p.joint for p in src.params},
+                                      key=plan.chain.joint_names.index)),
                     "parameters": [{"name": p.name, "distribution": p.dist.kind,
                                     "low": p.dist.low, "high": p.dist.high,
                                     "sigma": (p.dist.sigma if p.dist.kind in
                                               ("normal", "truncnormal") else None)}
                                    for p in src.params]})
     return out
+
+
+def _mechanism_record(plan: Plan) -> dict:
+    if not plan.parallel:
+        return {"kind": "serial", "convention": plan.chain.convention,
+                "joints": plan.chain.joint_names}
+    prop = plan.propagator
+    mech = prop.mech
+    return {"kind": mech.kind, "limbs": [limb.name for limb in mech.limbs],
+            "actuators": mech.actuators, "solver": prop.solver,
+            "newton_tolerance_mm": prop.tolerance_mm, "geometry": mech.description}
 
 
 def _record(plan: Plan, workers: int, extremes: dict, checks: list, started: str) -> dict:
@@ -688,8 +756,7 @@ def _record(plan: Plan, workers: int, extremes: dict, checks: list, started: str
         "config_hash": cfg.config_hash,
         "overrides": plan.overrides,
         "config": cfg.raw,
-        "mechanism": {"kind": "serial", "convention": plan.chain.convention,
-                      "joints": plan.chain.joint_names},
+        "mechanism": _mechanism_record(plan),
         "model": plan.model,
         "samples": plan.samples,
         "seed": plan.seed,

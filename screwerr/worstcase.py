@@ -34,7 +34,8 @@ import numpy as np
 
 def regions(sources) -> dict:
     """Region of every screw magnitude, in column order: centres (m,), half-widths (m,)
-    and discs [(col_x, col_y, radius)] for revolute clearances."""
+    and discs [((cols), radius)]: the discs of revolute clearances (two columns) and the
+    balls of ball clearances (three columns)."""
     centre, half, discs = [], [], []
     col = 0
     for src in sources:
@@ -42,10 +43,16 @@ def regions(sources) -> dict:
             ps = src.params
             for i in range(0, len(ps), 3):
                 r = 0.5 * max(ps[i].dist.high - ps[i + 1].dist.low, 0.0)
-                discs.append((col, col + 1, r))
+                discs.append(((col, col + 1), r))
                 centre += [0.0, 0.0]
                 half += [0.0, 0.0]
                 col += 2
+        elif src.kind == "ball-clearance":
+            for r in src.radii:
+                discs.append(((col, col + 1, col + 2), float(r)))
+                centre += [0.0, 0.0, 0.0]
+                half += [0.0, 0.0, 0.0]
+                col += 3
         else:
             for p in src.params:
                 lo, hi = p.dist.region()
@@ -59,8 +66,8 @@ def component_extremes(J: np.ndarray, reg: dict) -> tuple[np.ndarray, np.ndarray
     """First-order minimum and maximum of every row of J (P, R, m): (P, R) each."""
     c = J @ reg["centre"]
     spread = np.abs(J) @ reg["half"]
-    for cx, cy, r in reg["discs"]:
-        spread = spread + r * np.hypot(J[:, :, cx], J[:, :, cy])
+    for cols, r in reg["discs"]:
+        spread = spread + r * np.linalg.norm(J[:, :, list(cols)], axis=-1)
     return c - spread, c + spread
 
 
@@ -139,11 +146,14 @@ def extreme_delta(J3: np.ndarray, reg: dict, u: np.ndarray) -> np.ndarray:
     """Screw magnitudes of the extreme point in direction u: J3 (P, 3, m), u (P, 3)."""
     proj = np.einsum("pk,pkm->pm", u, J3)
     delta = reg["centre"][None, :] + np.sign(proj) * reg["half"][None, :]
-    for cx, cy, r in reg["discs"]:
-        v = np.stack([proj[:, cx], proj[:, cy]], axis=1)
+    for cols, r in reg["discs"]:
+        cols = list(cols)
+        v = proj[:, cols]
         n = np.linalg.norm(v, axis=1, keepdims=True)
-        v = np.where(n > 0, v / np.where(n > 0, n, 1.0), [1.0, 0.0])
-        delta[:, cx], delta[:, cy] = r * v[:, 0], r * v[:, 1]
+        first = np.zeros(len(cols))
+        first[0] = 1.0
+        v = np.where(n > 0, v / np.where(n > 0, n, 1.0), first)
+        delta[:, cols] = r * v
     return delta
 
 
@@ -160,7 +170,7 @@ def worst_case(prop, sources, rtol: float = 1e-9) -> dict:
     for name, rows, col in (("dpos_mm", slice(0, 3), 3), ("drot_rad", slice(3, 6), 7)):
         J3 = np.ascontiguousarray(J[:, rows, :])
         c = J3 @ reg["centre"]
-        Bs = [r * J3[:, :, [cx, cy]] for cx, cy, r in reg["discs"]]
+        Bs = [r * J3[:, :, list(cols)] for cols, r in reg["discs"]]
         res = max_norm(J3, c, reg["half"], Bs, rtol=rtol)
         out[f"{name}_wc"] = res["value"]
         out[f"{name}_wc_upper"] = res["upper"]

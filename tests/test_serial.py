@@ -319,8 +319,8 @@ def test_compiled_factor_assembly_matches_numpy():
         ref = prop.perturbed_factors_reference(d)
         np.testing.assert_allclose(prop.perturbed_factors(d), ref[:, :, :3, :],
                                    atol=1e-12, rtol=1e-12)
-        tiny = prop.perturbed_factors(d * 1e-7) - prop._factors[None, :, :3, :]
-        ref_t = prop.perturbed_factors_reference(d * 1e-7) - prop._factors[None]
+        tiny = prop.perturbed_factors(d * 1e-7) - prop.program._factors[None, :, :3, :]
+        ref_t = prop.perturbed_factors_reference(d * 1e-7) - prop.program._factors[None]
         np.testing.assert_allclose(tiny, ref_t[:, :, :3, :], atol=1e-15)
 
 

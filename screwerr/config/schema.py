@@ -35,6 +35,9 @@ from ._fields import (CONTEXT, Angle, Context, Frequency, Length, NonNegInt, Non
                       Vec3Length, _plain, band, context, fail, names_short,
                       quantity, raise_problem, text, unknown, unknown_key_message)
 from ._fields import Model as _Model
+from .parallel import (DeltaMechanism, GenericParallelMechanism, GoughStewartMechanism,
+                       RupuMechanism, Spherical2Mechanism)
+from .platform import CartesianGrid, CartesianPath
 
 __all__ = [
     "Units", "Placement", "Joint", "SerialMechanism", "Mechanism",
@@ -46,12 +49,14 @@ __all__ = [
     "TRAJECTORY_KINDS", "resolve_tolerance_value", "canonical_json", "config_hash",
 ]
 
-MECHANISM_KINDS = ("serial", "delta", "gough-stewart", "rupu", "spherical2")
-SUPPORTED_MECHANISM_KINDS = ("serial",)
+MECHANISM_KINDS = ("serial", "delta", "gough-stewart", "rupu", "spherical2", "parallel")
+SUPPORTED_MECHANISM_KINDS = MECHANISM_KINDS
 TOLERANCE_SOURCES = ("dh", "twist", "clearance", "actuation")
 PARALLEL_SOURCES = ("structural", "ball-clearance")
+PARALLEL_TOLERANCE_SOURCES = ("structural", "actuation", "clearance", "ball-clearance")
 TRAJECTORY_KINDS = ("joint-waypoints", "joint-linear", "file")
 CARTESIAN_TRAJECTORY_KINDS = ("cartesian-grid", "cartesian-path")
+PLATFORM_TRAJECTORY_KINDS = ("cartesian-grid", "cartesian-path", "file")
 CONVENTIONS = ("dh", "mdh", "poe", "local-poe")
 DH_PARAMS = {"theta": "angle", "d": "length", "a": "length", "alpha": "angle", "beta": "angle"}
 TWIST_PARAMS = {"wx": "angle", "wy": "angle", "wz": "angle",
@@ -298,7 +303,13 @@ def _resolve_local_poe_joint(j: Joint) -> None:
         j.point = (0.0, 0.0, 0.0)
 
 
-Mechanism = SerialMechanism    # a discriminated union on ``kind`` once parallel kinds exist
+Mechanism = Annotated[Union[SerialMechanism, DeltaMechanism, GoughStewartMechanism,
+                            RupuMechanism, Spherical2Mechanism, GenericParallelMechanism],
+                      Field(discriminator="kind")]
+
+
+def is_parallel(mech: Any) -> bool:
+    return bool(getattr(mech, "is_parallel", False))
 
 
 # -- tolerance values -----------------------------------------------------------------------
@@ -441,11 +452,19 @@ class _JointEntry(_Model):
 
     name: Optional[Text] = None
     joints: JointsSpec = "all"
+    chains: Optional[JointsSpec] = None       # parallel mechanisms: selectors by kind
+    rods: Optional[JointsSpec] = None
+    legs: Optional[JointsSpec] = None
+    actuators: Optional[JointsSpec] = None
+    balls: Optional[JointsSpec] = None
     distribution: DistKind = None
     vary: Literal["unit", "motion"] = "unit"
 
     _joint_list: list[str] = PrivateAttr(default_factory=list)
     _resolved: bool = PrivateAttr(default=False)
+    _selector: str = PrivateAttr(default="joints")
+
+    _SELECTORS = ("joints", "chains", "rods", "legs", "actuators", "balls")
 
     @property
     def joint_list(self) -> list[str]:
@@ -460,6 +479,17 @@ class _JointEntry(_Model):
         mech = context().mechanism
         if mech is None:
             return self
+        if is_parallel(mech):
+            try:
+                self._resolve_parallel(mech.model())
+            except Problem as p:
+                raise_problem(p)
+            self._resolved = True
+            return self
+        for sel in self._SELECTORS[1:]:
+            if getattr(self, sel) is not None:
+                fail(f"{sel}: selects parts of parallel mechanisms; a serial mechanism's "
+                     f"entries take joints:", sel)
         names = mech.joint_names
         if self.joints == "all":
             self._joint_list = [j.name for j in mech.joints if self._applies_to(j)]
@@ -477,6 +507,48 @@ class _JointEntry(_Model):
 
     def _check_mechanism(self, mech: SerialMechanism) -> None:
         """Per-source checks and resolution against the mechanism (raise Problem)."""
+
+    # -- parallel mechanisms ---------------------------------------------------------
+    def _given_selectors(self) -> list[str]:
+        return [s for s in self._SELECTORS if s in self.model_fields_set
+                and getattr(self, s) is not None]
+
+    def _select(self, catalogue: dict[str, list[str]], default: str | None) -> None:
+        """Resolve the one selector given (or ``default``) against ``catalogue``
+        (selector -> names); sets ``_selector`` and ``_joint_list``."""
+        given = self._given_selectors()
+        allowed = [s for s in catalogue if catalogue[s]]
+        if len(given) > 1:
+            raise Problem(f"give one of {', '.join(s + ':' for s in allowed)}, got "
+                          f"{' and '.join(given)}", given[1])
+        if not given:
+            if default is None:
+                raise Problem(f"say what this entry acts on: one of "
+                              f"{', '.join(s + ':' for s in allowed)}")
+            given = [default]
+        sel = given[0]
+        if sel not in allowed:
+            raise Problem(f"{sel}: is not a selector for {self.source} on this mechanism; "
+                          f"expected {', '.join(s + ':' for s in allowed)}", sel)
+        names = catalogue[sel]
+        val = getattr(self, sel)
+        if val == "all" or (sel == "joints" and "joints" not in self.model_fields_set):
+            self._joint_list = list(names)
+        else:
+            for k, name in enumerate(val):
+                if name not in names:
+                    raise Problem(unknown(sel.rstrip("s"), name, names), sel, k)
+            self._joint_list = list(val)
+        self._selector = sel
+
+    def _resolve_parallel(self, pm) -> None:
+        raise Problem(f"source '{self.source}' applies to serial mechanisms; a parallel "
+                      f"mechanism takes {', '.join(PARALLEL_TOLERANCE_SOURCES)}", "source")
+
+    @property
+    def selector(self) -> str:
+        """The selector the names in ``joint_list`` belong to."""
+        return self._selector
 
 
 def _params(kinds: dict[str, str], what: str):
@@ -647,6 +719,12 @@ class ClearanceTolerance(_JointEntry):
         self._shaft_dist = Dist.from_band(ei, es, kind)
         return self
 
+    def _resolve_parallel(self, pm) -> None:
+        self._select({"joints": list(pm.revolute)}, "joints")
+        if not self._joint_list:
+            raise Problem("clearance applies to revolute joints; this mechanism has none",
+                          "joints")
+
     def _check_mechanism(self, mech: SerialMechanism) -> None:
         types = mech.joint_types
         if self.joints != "all":
@@ -674,6 +752,24 @@ class ActuationTolerance(_JointEntry):
     def values(self) -> dict[str, Dist]:
         return dict(self._values)
 
+    def _resolve_parallel(self, pm) -> None:
+        groups = _limb_groups(pm)
+        sel = "legs" if pm.kind == "gough-stewart" else "chains"
+        self._select({"actuators": list(pm.actuators), sel: list(groups)}, "actuators")
+        if self._selector != "actuators":
+            names = [a for g in self._joint_list for a in groups[g]]
+            self._joint_list = [a for a in pm.actuators if a in names]
+        out = {}
+        for name in self._joint_list:
+            kind = "angle" if pm.actuator_types[pm.actuators.index(name)] == "R" else "length"
+            try:
+                out[name] = resolve_tolerance_value(self.value, kind, self.distribution)
+            except Problem as p:
+                what = "revolute" if kind == "angle" else "prismatic"
+                raise Problem(f"for {what} actuator '{name}': {p.message}", "value",
+                              *p.sub) from None
+        self._values = out
+
     def _check_mechanism(self, mech: SerialMechanism) -> None:
         types = mech.joint_types
         out = {}
@@ -688,14 +784,109 @@ class ActuationTolerance(_JointEntry):
         self._values = out
 
 
+def _limb_groups(pm) -> dict[str, list[str]]:
+    """Chain (or leg) names of a parallel mechanism -> its actuators, in order: the
+    limb names up to the first dot (a Delta's c1.rod1 and c1.rod2 are chain c1)."""
+    out: dict[str, list[str]] = {}
+    for limb in pm.limbs:
+        g = limb.name.split(".")[0]
+        acts = out.setdefault(g, [])
+        for a in limb.actuated.values():
+            if a not in acts:
+                acts.append(a)
+    return out
+
+
+class StructuralTolerance(_JointEntry):
+    """Structural (geometric) errors of a parallel mechanism: ``params`` maps parameter
+    names to tolerances; the selector (``chains``, ``rods``, ``legs`` or ``joints``) and
+    the parameter names depend on the mechanism kind (docs/config.md).  Resolved:
+    ``values``, ``{(target, param): Dist}`` in target, then parameter order."""
+
+    source: Literal["structural"]
+    params: Annotated[Any, PlainValidator(_plain(lambda v: _raw_params(v)),
+                                          json_schema_input_type=dict[str, ToleranceInput]),
+                      _AS_IS]
+
+    _values: dict = PrivateAttr(default_factory=dict)
+
+    @property
+    def values(self) -> dict:
+        return dict(self._values)
+
+    def _resolve_parallel(self, pm) -> None:
+        cat = pm.structural
+        self._select({k: list(v) for k, v in cat.items()}, None)
+        table = cat[self._selector]
+        known: list[str] = []
+        for t in self._joint_list:
+            for pname in table[t]:
+                if pname not in known:
+                    known.append(pname)
+        for key in self.params:
+            if key not in known:
+                raise Problem(unknown_key_message(key, known), "params", str(key))
+        out = {}
+        for t in self._joint_list:
+            for key, raw in self.params.items():
+                sp = table[t].get(key)
+                if sp is None:
+                    continue
+                try:
+                    out[(t, key)] = resolve_tolerance_value(raw, sp.kind, self.distribution)
+                except Problem as p:
+                    raise p.within("params", key) from None
+        if not out:
+            raise Problem("none of these parameters applies to the selected parts",
+                          "params")
+        self._values = out
+
+    def _check_mechanism(self, mech) -> None:
+        raise Problem("source 'structural' applies to parallel mechanisms; a serial "
+                      "mechanism takes dh or twist", "source")
+
+
+def _raw_params(v: Any) -> dict:
+    if not isinstance(v, dict) or not v:
+        raise Problem(f"expected a mapping of parameters to tolerances, like "
+                      f"{{La: '±0.1 mm'}}, got {describe(v)}")
+    for key, raw in v.items():
+        try:
+            _raw_tolerance(raw)
+        except Problem as p:
+            raise p.within(str(key)) from None
+    return dict(v)
+
+
+class BallClearanceTolerance(_JointEntry):
+    """Spherical (ball) joint clearance: the ball centre sits off the socket centre by
+    ``value`` (mm, radial) in a direction uniform on the sphere; ``contact: true`` (the
+    default) puts it exactly at that distance, ``false`` anywhere inside the ball of that
+    radius (uniform in volume).  Selector ``balls`` (default all)."""
+
+    source: Literal["ball-clearance"]
+    value: NonNegLength
+    contact: bool = True
+
+    def _resolve_parallel(self, pm) -> None:
+        self._select({"balls": list(pm.balls)}, "balls")
+        if not self._joint_list:
+            raise Problem("this mechanism has no ball joints", "balls")
+
+    def _check_mechanism(self, mech) -> None:
+        raise Problem("source 'ball-clearance' applies to parallel mechanisms (ball "
+                      "joints)", "source")
+
+
 Tolerance = Annotated[Union[DHTolerance, TwistTolerance, ClearanceTolerance,
-                            ActuationTolerance], Field(discriminator="source")]
+                            ActuationTolerance, StructuralTolerance,
+                            BallClearanceTolerance], Field(discriminator="source")]
 
 
 # -- trajectories ---------------------------------------------------------------------------
 def _mech_joints() -> list[Joint] | None:
     mech = context().mechanism
-    return None if mech is None else list(mech.joints)
+    return None if mech is None or is_parallel(mech) else list(mech.joints)
 
 
 def _joint_values(row: Any, *, rate: bool = False) -> list[float]:
@@ -814,8 +1005,8 @@ def _normpath(p: Path) -> str:
     return os.path.normpath(str(p.absolute()))
 
 
-Trajectory = Annotated[Union[JointWaypoints, JointLinear, FileTrajectory],
-                       Field(discriminator="kind")]
+Trajectory = Annotated[Union[JointWaypoints, JointLinear, FileTrajectory, CartesianGrid,
+                             CartesianPath], Field(discriminator="kind")]
 
 
 # -- sweeps -----------------------------------------------------------------------------------
@@ -1167,12 +1358,10 @@ class Config(_Model):
     @field_validator("mechanism", mode="before")
     @classmethod
     def _mechanism_kind(cls, v: Any) -> Any:
-        unsupported = {k: f"mechanism kind '{k}' is not supported yet (serial only in this "
-                          f"version)" for k in MECHANISM_KINDS if k not in
-                       SUPPORTED_MECHANISM_KINDS}
+        unsupported: dict[str, str] = {}
         if not isinstance(v, (dict, BaseModel)):
-            fail(f"expected a mapping with kind: serial, convention: and joints:, got "
-                 f"{describe(v)}")
+            fail(f"expected a mapping with kind: ({', '.join(MECHANISM_KINDS)}) and its "
+                 f"geometry, got {describe(v)}")
         try:
             _tag(v, "kind", SUPPORTED_MECHANISM_KINDS, unsupported, "mechanism kind")
         except Problem as p:
@@ -1189,28 +1378,49 @@ class Config(_Model):
 
     @field_validator("tolerances", mode="before")
     @classmethod
-    def _tolerance_sources(cls, v: Any) -> Any:
+    def _tolerance_sources(cls, v: Any, info: ValidationInfo) -> Any:
         if v is None:
             return []
+        mech = info.data.get("mechanism")
         if not isinstance(v, list):
             fail(f"expected a list of tolerance entries (- {{source: ...}}), got "
                  f"{describe(v)}")
-        unsupported = {s: f"source '{s}' is for parallel mechanisms (not supported yet); "
-                          f"a serial mechanism takes {', '.join(TOLERANCE_SOURCES)}"
-                       for s in PARALLEL_SOURCES}
+        if is_parallel(mech):
+            known = PARALLEL_TOLERANCE_SOURCES
+            unsupported = {s: f"source '{s}' applies to serial mechanisms; a parallel "
+                              f"mechanism takes {', '.join(PARALLEL_TOLERANCE_SOURCES)}"
+                           for s in TOLERANCE_SOURCES if s not in known}
+        else:
+            known = TOLERANCE_SOURCES
+            unsupported = {s: f"source '{s}' is for parallel mechanisms; a serial "
+                              f"mechanism takes {', '.join(TOLERANCE_SOURCES)}"
+                           for s in PARALLEL_SOURCES}
         for i, entry in enumerate(v):
             if not isinstance(entry, (dict, BaseModel)):
                 fail(f"expected a tolerance entry (a mapping with source:), got "
                      f"{describe(entry)}", i)
             try:
-                _tag(entry, "source", TOLERANCE_SOURCES, unsupported, "source")
+                _tag(entry, "source", known, unsupported, "source")
             except Problem as p:
                 raise_problem(p, i)
         return v
 
     @field_validator("trajectory", mode="before")
     @classmethod
-    def _trajectory_kind(cls, v: Any) -> Any:
+    def _trajectory_kind(cls, v: Any, info: ValidationInfo) -> Any:
+        if is_parallel(info.data.get("mechanism")):
+            if not isinstance(v, (dict, BaseModel)):
+                fail(f"expected a mapping with kind: (one of "
+                     f"{', '.join(PLATFORM_TRAJECTORY_KINDS)}), got {describe(v)}")
+            unsupported = {k: f"trajectory kind '{k}' gives joint values of serial arms; "
+                              f"a parallel mechanism follows platform poses: "
+                              f"{', '.join(PLATFORM_TRAJECTORY_KINDS)}"
+                           for k in TRAJECTORY_KINDS if k != "file"}
+            try:
+                _tag(v, "kind", PLATFORM_TRAJECTORY_KINDS, unsupported, "trajectory kind")
+            except Problem as p:
+                raise_problem(p)
+            return v
         if not isinstance(v, (dict, BaseModel)):
             fail(f"expected a mapping with kind: (one of {', '.join(TRAJECTORY_KINDS)}), "
                  f"got {describe(v)}")

@@ -1,0 +1,575 @@
+"""Nominal inverse kinematics, exact perturbed forward kinematics and the first-order
+model of parallel mechanisms (MODEL.md 2.2 and 4).
+
+- **Nominal IK**: per platform pose, the actuator commands: closed form for distance
+  limbs (an actuated arm: ``A cos t + B sin t = C``; an actuated leg: the distance),
+  Newton on each limb's closure otherwise; then every limb's passive joints by Newton
+  with the actuators held.  A pose that a limb cannot close, or where limbs sharing an
+  actuator need different commands, is *unreachable*; a pose where the closure
+  Jacobian loses rank is *singular*: both raise :class:`PoseError`.
+- **Exact**: actuators held at the commands, perturbed geometry, the platform pose
+  solved by Newton's method started at the nominal pose: the compiled distance kernel
+  (:mod:`.kernels_parallel`) when every limb is a distance limb and there are six, the
+  generic solver (all limbs' passive joints and the platform, minimum-norm steps) otherwise.
+  Samples that do not converge get NaN errors and ``converged = False``.
+- **First order**: the implicit function theorem on the same closures,
+  ``[-I  S] (dx, dq) = -V delta`` per limb, ``S`` the passive joint screws and ``V``
+  the error screws (spatial, at the nominal pose), solved for ``dx`` with the
+  minimum-norm inverse (passive motions that move nothing, such as a rod's spin, drop
+  out).  Columns are then carried to the tool point like the serial model's.
+"""
+
+from __future__ import annotations
+
+import threading
+
+import numpy as np
+
+from . import kernels, kernels_parallel, lie
+from .errors import ScrewerrError
+from .mechanisms.parallel import ParallelMechanism
+from .propagate import FactorProgram, error_columns
+
+TOL_MM = 1e-12           # exact model: Newton step below this (mm, and lc * rad)
+GENERIC_TOL_MM = 1e-10   # the generic solver's products carry rounding of the geometry
+MAX_ITER = 30
+
+
+class PoseError(ScrewerrError):
+    """A trajectory pose the nominal mechanism cannot take (unreachable or singular)."""
+
+    def __init__(self, pose: int, message: str) -> None:
+        super().__init__(message)
+        self.pose = pose
+
+
+# -- limb kinematics ---------------------------------------------------------------------
+def limb_state(chain, q, F, spherical: bool):
+    """Limb end pose and spatial joint screws.
+
+    q (B, n), F (B or 1, n + 1, 4, 4) -> T (B, 4, 4), screws (B, 6, n).
+    """
+    pre = chain.prefixes(q, F)
+    Fb = np.broadcast_to(F, pre.shape)
+    T = pre[:, -1] @ Fb[:, -1]
+    Z = pre[:, :-1] @ Fb[:, :-1]
+    z = Z[..., :3, 2]
+    p = Z[..., :3, 3]
+    isR = np.array([t == "R" for t in chain.joint_types])
+    scr = np.empty(q.shape + (6,))
+    scr[..., :3] = np.where(isR[:, None], z, 0.0)
+    scr[..., 3:] = np.where(isR[:, None], np.cross(p, z), z)
+    return T, np.moveaxis(scr, -1, -2)
+
+
+def closure_residual(T, X, spherical: bool):
+    """log(T X^-1): (B, 6), or its rotation (B, 3) for spherical platforms."""
+    E = T @ lie.inverse(X)
+    if spherical:
+        return lie.log_so3(E[..., :3, :3])
+    return lie.log_se3(E)
+
+
+def _scales(lc: float, rows: int, types: list[str]) -> tuple[np.ndarray, np.ndarray]:
+    dr = np.ones(rows)
+    if rows == 6:
+        dr[3:] = 1.0 / lc
+    dc = np.array([lc if t == "P" else 1.0 for t in types])
+    return dr, dc
+
+
+def min_norm_solve(A, b):
+    """Minimum-norm solutions of A x = b, batched: A (B, m, n), b (B, m) -> (B, n)."""
+    m, n = A.shape[-2:]
+    try:
+        if m == n:
+            return np.linalg.solve(A, b[..., None])[..., 0]
+        if m < n:
+            At = np.swapaxes(A, -1, -2)
+            return (At @ np.linalg.solve(A @ At, b[..., None]))[..., 0]
+    except np.linalg.LinAlgError:
+        pass
+    return (np.linalg.pinv(A, rcond=1e-13) @ b[..., None])[..., 0]
+
+
+def limb_ik(limb, X, q0, free: list[int], spherical: bool, lc: float,
+            tol: float = 1e-11, max_iter: int = 60):
+    """Newton on one limb's closure with the joints ``free`` unknown.
+
+    X (P, 4, 4), q0 (P, n) start (the other joints held) -> q (P, n), residual (P,)
+    (mm-equivalent: |v| + lc |w|).
+    """
+    q = np.array(q0, dtype=float)
+    F = limb.chain.factors()[None]
+    rows = 3 if spherical else 6
+    types = [limb.chain.joint_types[k] for k in free]
+    dr, dc = _scales(lc, rows, types)
+    for _ in range(max_iter):
+        T, scr = limb_state(limb.chain, q, F, spherical)
+        r = closure_residual(T, X, spherical)
+        S = scr[:, :rows, :][:, :, free] if spherical else scr[:, :, free]
+        A = dr[None, :, None] * S * dc[None, None, :]
+        y = min_norm_solve(A, -dr[None, :] * r)
+        step = y * dc[None, :]
+        step = np.where(np.isfinite(step), step, 0.0)
+        lim = np.pi / 4
+        big = np.max(np.abs(y), axis=1, keepdims=True)
+        step = np.where(big > lim, step * (lim / np.maximum(big, lim)), step)
+        q[:, free] += step
+        if np.max(np.abs(y)) * lc < tol:
+            break
+    T, _ = limb_state(limb.chain, q, F, spherical)
+    r = closure_residual(T, X, spherical)
+    if spherical:
+        res = lc * np.linalg.norm(r, axis=1)
+    else:
+        res = np.linalg.norm(r[:, 3:], axis=1) + lc * np.linalg.norm(r[:, :3], axis=1)
+    return q, res
+
+
+def _wrap(a):
+    return (a + np.pi) % (2.0 * np.pi) - np.pi
+
+
+def distance_actuator(limb, form, X) -> tuple[np.ndarray, np.ndarray]:
+    """Closed-form command of a distance limb at platform poses X (P, 4, 4).
+
+    Returns (value (P,), reachable (P,) bool).  Arm: ``|X c - b(theta)| = L`` as
+    ``A cos t + B sin t = C``, the root nearest the home angle; leg: the distance.
+    """
+    F = limb.chain.factors()
+    c = -F[-1][:3, :3].T @ F[-1][:3, 3]                       # S centre, platform frame
+    cw = X[:, :3, :3] @ c + X[:, :3, 3]                         # (P, 3)
+    g = form["point"].index[-1]
+    if form["P"] is not None:
+        Fa, Fb = F[g + 1], F[form["P"] + 1]
+        u = Fa[:3, 3] + Fa[:3, :3] @ Fb[:3, 3]
+        d = Fa[:3, :3] @ np.array([0.0, 0.0, 1.0])
+    else:
+        u, d = F[g + 1][:3, 3], np.zeros(3)
+    if form["R"] is not None:
+        R0, t0, t1 = F[0][:3, :3], F[0][:3, 3], F[1][:3, 3]
+        L = np.linalg.norm(u)
+        gv = (cw - t0) @ R0                                      # arm-axis frame
+        K = 0.5 * (np.sum(gv * gv, axis=1) + t1 @ t1 - L * L) - gv[:, 2] * t1[2]
+        A = gv[:, 0] * t1[0] + gv[:, 1] * t1[1]
+        B = gv[:, 1] * t1[0] - gv[:, 0] * t1[1]
+        rho = np.hypot(A, B)
+        ratio = np.where(rho > 0, K / np.where(rho > 0, rho, 1.0), 2.0)
+        ok = np.abs(ratio) <= 1.0
+        base = np.arctan2(B, A)
+        dth = np.arccos(np.clip(ratio, -1.0, 1.0))
+        h = limb.home_q[form["R"]]
+        r1, r2 = _wrap(base + dth - h) + h, _wrap(base - dth - h) + h
+        return np.where(np.abs(r1 - h) <= np.abs(r2 - h), r1, r2), ok
+    b = F[0][:3, 3]
+    D = np.linalg.norm(cw - b, axis=1)
+    if form["P"] is None:
+        L = np.linalg.norm(u)
+        return np.zeros(len(X)), np.abs(D - L) <= 1e-9 * max(L, 1.0)
+    # |u + q d| = D: the root nearest the home value
+    aa, bb, cc = d @ d, 2.0 * u @ d, u @ u - D * D
+    disc = bb * bb - 4 * aa * cc
+    ok = disc >= 0
+    sq = np.sqrt(np.maximum(disc, 0.0))
+    h = limb.home_q[form["P"]]
+    r1, r2 = (-bb + sq) / (2 * aa), (-bb - sq) / (2 * aa)
+    return np.where(np.abs(r1 - h) <= np.abs(r2 - h), r1, r2), ok
+
+
+def _describe_pose(X, p: int, tool) -> str:
+    t = (X[p] @ tool)[:3, 3]
+    return f"({t[0]:.6g}, {t[1]:.6g}, {t[2]:.6g}) mm"
+
+
+def nominal_ik(mech: ParallelMechanism, X: np.ndarray, lc: float) -> tuple[np.ndarray, list]:
+    """Actuator commands (P, n_act) and every limb's nominal joints [(P, n_i)].
+
+    Raises PoseError for an unreachable pose.
+    """
+    P = X.shape[0]
+    forms = [None if mech.spherical else limb.distance_form() for limb in mech.limbs]
+    act_vals: dict[str, list[tuple[str, np.ndarray]]] = {a: [] for a in mech.actuators}
+    qs = []
+    for limb, form in zip(mech.limbs, forms):
+        q0 = np.broadcast_to(limb.home_q, (P, limb.chain.n_joints)).copy()
+        if form is not None:
+            for key in ("R", "P"):
+                k = form[key]
+                if k is None:
+                    continue
+                v, ok = distance_actuator(limb, form, X)
+                if not ok.all():
+                    p = int(np.argmin(ok))
+                    raise PoseError(p, f"trajectory pose {p} at {_describe_pose(X, p, mech.tool)}"
+                                       f" is unreachable: limb {limb.name} cannot reach it "
+                                       f"(the {'arm' if key == 'R' else 'leg'} would need "
+                                       f"a distance it cannot span)")
+                q0[:, k] = v
+            free = limb.passive
+        else:
+            free = list(range(limb.chain.n_joints))
+        q, res = limb_ik(limb, X, q0, free, mech.spherical, lc)
+        bad = ~(res < 1e-7)
+        if bad.any():
+            # continuation: restart failing poses from their nearest closed neighbour
+            good = np.flatnonzero(~bad)
+            for p in np.flatnonzero(bad):
+                if good.size == 0:
+                    break
+                nb = good[np.argmin(np.abs(good - p))]
+                qq = q0[p:p + 1].copy()
+                qq[:, free] = q[nb, free]
+                qp, rp = limb_ik(limb, X[p:p + 1], qq, free, mech.spherical, lc)
+                q[p], res[p] = qp[0], rp[0]
+            bad = ~(res < 1e-7)
+        if bad.any():
+            p = int(np.argmax(bad))
+            raise PoseError(p, f"trajectory pose {p} at {_describe_pose(X, p, mech.tool)} is "
+                               f"unreachable: limb {limb.name} cannot close there (closure "
+                               f"residual {res[p]:.3g} mm)")
+        qs.append(q)
+        for k, a in limb.actuated.items():
+            act_vals[a].append((limb.name, q[:, k]))
+    q_act = np.empty((P, len(mech.actuators)))
+    for j, a in enumerate(mech.actuators):
+        vals = act_vals[a]
+        ref = vals[0][1]
+        for name, v in vals[1:]:
+            diff = np.abs(_wrap(v - ref)) if mech.actuator_types[j] == "R" else np.abs(v - ref)
+            tol = 1e-8 if mech.actuator_types[j] == "R" else 1e-8 * lc
+            if (diff > tol).any():
+                p = int(np.argmax(diff))
+                raise PoseError(p, f"trajectory pose {p} at {_describe_pose(X, p, mech.tool)} "
+                                   f"is unreachable: limbs {vals[0][0]} and {name} share "
+                                   f"actuator {a} but need different commands there "
+                                   f"(differing by {diff[p]:.3g}); the pose is not one this "
+                                   f"mechanism can take (a Delta keeps its platform "
+                                   f"orientation)")
+        q_act[:, j] = ref
+    return q_act, qs
+
+
+class ParallelPropagator:
+    """Exact and first-order error models of a parallel mechanism along platform poses.
+
+    mech: the mechanism; sources: error sources whose screws carry ``targets``
+    (:class:`~screwerr.mechanisms.parallel.Target` lists); X: (P, 4, 4) nominal
+    platform poses (mm).  Same interface as the serial propagator: ``exact``,
+    ``linear``, ``jacobian`` (P, 6, m), ``nominal`` (tool poses, P x 4 x 4); plus
+    ``q_act`` (P, n_act) the commands and, after ``exact``, its convergence flags.
+    """
+
+    def __init__(self, mech: ParallelMechanism, sources, X: np.ndarray,
+                 solver: str = "auto") -> None:
+        self.mech = mech
+        self.X = np.ascontiguousarray(X, dtype=np.float64)
+        self.screws = [vs for src in sources for vs in src.screws]
+        self.m = len(self.screws)
+        self.lc = _length_scale(mech)
+        self.q_act, self.q_nom = nominal_ik(mech, self.X, self.lc)
+        self.nominal = self.X @ mech.tool
+        # per limb: the error columns acting on it and their factor program
+        self.limb_cols: list[np.ndarray] = []
+        self.programs: list[FactorProgram] = []
+        for i, limb in enumerate(mech.limbs):
+            cols, items = [], []
+            for col, vs in enumerate(self.screws):
+                for t in vs.targets:
+                    if t.limb == i:
+                        cols.append(col)
+                        items.append((vs.order, t.slot, t.xi))
+            self.limb_cols.append(np.array(cols, dtype=int))
+            self.programs.append(FactorProgram(limb.chain, items))
+        self.forms = mech.distance_forms()
+        if solver == "auto":
+            solver = "distance" if self.forms is not None and len(mech.limbs) == 6 else "generic"
+        self.solver = solver
+        self._local = threading.local()
+        self._J = None
+        self._check_singular()
+        if solver == "distance":
+            self._prepare_distance()
+
+    @property
+    def n_poses(self) -> int:
+        return self.X.shape[0]
+
+    @property
+    def tolerance_mm(self) -> float:
+        """Newton stops when a step moves the platform less than this (mm; rotations
+        count as ``lc |dphi|``)."""
+        return TOL_MM if self.solver == "distance" else GENERIC_TOL_MM
+
+    # -- first order -------------------------------------------------------------------
+    def _closure_matrices(self):
+        """Scaled IFT system at the nominal poses: A (P, rows, 6 + n_pass), the error
+        screws V (P, rows, m), and the row / column scales."""
+        mech, P = self.mech, self.n_poses
+        rows = 3 if mech.spherical else 6
+        nx = rows
+        blocks, types = [], []
+        for limb in mech.limbs:
+            types += [limb.chain.joint_types[k] for k in limb.passive]
+        n_pass = len(types)
+        L = len(mech.limbs)
+        A = np.zeros((P, rows * L, nx + n_pass))
+        V = np.zeros((P, rows * L, self.m))
+        dr, dc = _scales(self.lc, rows, ["R"] * 3 + (["P"] * 3 if rows == 6 else []) + types)
+        c0 = nx
+        for i, limb in enumerate(mech.limbs):
+            q = self.q_nom[i]
+            _, scr = limb_state(limb.chain, q, limb.chain.factors()[None], mech.spherical)
+            pas = limb.passive
+            r0 = rows * i
+            A[:, r0:r0 + rows, :nx] = -np.eye(rows)
+            A[:, r0:r0 + rows, c0:c0 + len(pas)] = scr[:, :rows, :][:, :, pas]
+            c0 += len(pas)
+            cols = self.limb_cols[i]
+            if cols.size:
+                slots, xis = [], []
+                for col in cols:
+                    for t in self.screws[col].targets:
+                        if t.limb == i:
+                            slots.append(t.slot)
+                            xis.append(t.xi)
+                Xs = limb.chain.slot_transforms(q, slots)                   # (P, k, 4, 4)
+                sp = np.einsum("pkij,kj->pki", lie.adjoint(Xs), np.stack(xis))
+                for j, col in enumerate(cols):
+                    V[:, r0:r0 + rows, col] += sp[:, j, :rows]
+        drow = np.tile(dr, L)
+        return A, V, drow, dc
+
+    def _check_singular(self) -> None:
+        A, _, drow, dc = self._closure_matrices()
+        As = drow[None, :, None] * A * dc[None, None, :]
+        sv = np.linalg.svd(As, compute_uv=False)
+        k = min(As.shape[1], As.shape[2])
+        ratio = sv[:, k - 1] / sv[:, 0]
+        bad = ~(ratio > 1e-8)
+        if bad.any():
+            p = int(np.argmax(bad))
+            raise PoseError(p, f"trajectory pose {p} at "
+                               f"{_describe_pose(self.X, p, self.mech.tool)} is singular: "
+                               f"the closure equations lose rank there (smallest/largest "
+                               f"singular value {ratio[p]:.2g}); choose poses away from it")
+
+    @property
+    def jacobian(self) -> np.ndarray:
+        """Error Jacobian (P, 6, m): rows dx, dy, dz (mm), rx, ry, rz (rad)."""
+        if self._J is None:
+            self._J = self._error_jacobian()
+        return self._J
+
+    def _error_jacobian(self) -> np.ndarray:
+        P, mech = self.n_poses, self.mech
+        J = np.zeros((P, 6, self.m))
+        if self.m == 0:
+            return J
+        A, V, drow, dc = self._closure_matrices()
+        As = drow[None, :, None] * A * dc[None, None, :]
+        Y = np.linalg.pinv(As, rcond=1e-13) @ (-drow[None, :, None] * V)
+        sol = Y * dc[None, :, None]
+        pt = self.nominal[:, :3, 3]
+        if mech.spherical:
+            w = sol[:, :3, :]
+            v = np.cross(w, (pt - mech.centre)[:, :, None], axis=1)
+        else:
+            w, v0 = sol[:, :3, :], sol[:, 3:6, :]
+            v = v0 + np.cross(w, pt[:, :, None], axis=1)
+        J[:, 0:3], J[:, 3:6] = v, w
+        return J
+
+    @property
+    def jacobian_matrix(self) -> np.ndarray:
+        if getattr(self, "_Jm", None) is None:
+            self._Jm = np.ascontiguousarray(
+                np.transpose(self.jacobian, (2, 0, 1)).reshape(self.m, -1))
+        return self._Jm
+
+    def linear(self, delta: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
+        """First-order errors, delta (S, m) -> (S, P, 8)."""
+        S = delta.shape[0]
+        if out is None:
+            out = np.empty((S, self.n_poses, kernels.N_OUT))
+        G = np.matmul(delta, self.jacobian_matrix) if self.m else np.zeros(
+            (S, self.n_poses * 6))
+        kernels.linear_finish(np.ascontiguousarray(G).reshape(S, self.n_poses, 6), out)
+        return out
+
+    # -- exact ---------------------------------------------------------------------------
+    def factors(self, delta: np.ndarray) -> list[np.ndarray]:
+        """Per limb the perturbed factors (S, n + 1, 4, 4)."""
+        out = []
+        S = delta.shape[0]
+        for prog, cols in zip(self.programs, self.limb_cols):
+            F3 = prog.perturbed_factors(np.ascontiguousarray(delta[:, cols]))
+            F = np.zeros((S,) + F3.shape[1:2] + (4, 4))
+            F[..., :3, :] = F3
+            F[..., 3, 3] = 1.0
+            out.append(F)
+        return out
+
+    def exact(self, delta: np.ndarray, out: np.ndarray | None = None,
+              converged: np.ndarray | None = None) -> np.ndarray:
+        """Exact errors, delta (S, m) -> (S, P, 8); NaN where Newton did not converge.
+
+        ``converged`` (S, P) bool is filled when given; ``last_iterations`` keeps the
+        Newton steps of the last call.
+        """
+        S = delta.shape[0]
+        if out is None:
+            out = np.empty((S, self.n_poses, kernels.N_OUT))
+        if converged is None:
+            converged = np.empty((S, self.n_poses), dtype=bool)
+        if self.solver == "distance":
+            self._exact_distance(delta, out, converged)
+        else:
+            self._exact_generic(delta, out, converged)
+        return out
+
+    def exact_generic(self, delta: np.ndarray):
+        """The generic solver on any mechanism (the distance kernel's test oracle):
+        (S, P, 8) values and (S, P) convergence."""
+        out = np.empty((delta.shape[0], self.n_poses, kernels.N_OUT))
+        conv = np.empty((delta.shape[0], self.n_poses), dtype=bool)
+        self._exact_generic(delta, out, conv)
+        return out, conv
+
+    def _exact_generic(self, delta, out, converged, tol=GENERIC_TOL_MM, max_iter=MAX_ITER,
+                       chunk=2048):
+        mech, P = self.mech, self.n_poses
+        S = delta.shape[0]
+        Fs = self.factors(delta)
+        rows = 3 if mech.spherical else 6
+        L = len(mech.limbs)
+        types = []
+        for limb in mech.limbs:
+            types += [limb.chain.joint_types[k] for k in limb.passive]
+        dr, dc = _scales(self.lc, rows, ["R"] * 3 + (["P"] * 3 if rows == 6 else []) + types)
+        drow = np.tile(dr, L)
+        sidx, pidx = np.divmod(np.arange(S * P), P)
+        for b0 in range(0, S * P, chunk):
+            si, pi = sidx[b0:b0 + chunk], pidx[b0:b0 + chunk]
+            B = si.size
+            X = self.X[pi].copy()
+            qs = [self.q_nom[i][pi].copy() for i in range(L)]
+            ok = np.zeros(B, bool)
+            active = np.ones(B, bool)
+            for _ in range(max_iter):
+                A = np.zeros((B, rows * L, rows + len(types)))
+                r = np.empty((B, rows * L))
+                c0 = rows
+                for i, limb in enumerate(mech.limbs):
+                    T, scr = limb_state(limb.chain, qs[i], Fs[i][si], mech.spherical)
+                    r[:, rows * i:rows * (i + 1)] = closure_residual(T, X, mech.spherical)
+                    pas = limb.passive
+                    A[:, rows * i:rows * (i + 1), :rows] = -np.eye(rows)
+                    A[:, rows * i:rows * (i + 1), c0:c0 + len(pas)] = scr[:, :rows][:, :, pas]
+                    c0 += len(pas)
+                As = drow[None, :, None] * A * dc[None, None, :]
+                y = min_norm_solve(As, -drow[None, :] * r)
+                y = np.where(np.isfinite(y), y, np.nan)
+                step = y * dc[None, :]
+                step[~active] = 0.0
+                if mech.spherical:
+                    X[:, :3, :3] = lie.exp_so3(step[:, :3]) @ X[:, :3, :3]
+                else:
+                    X = lie.exp_se3(step[:, :6]) @ X
+                c0 = rows
+                for i, limb in enumerate(mech.limbs):
+                    pas = limb.passive
+                    qs[i][:, pas] += step[:, c0:c0 + len(pas)]
+                    c0 += len(pas)
+                size = np.max(np.abs(y[:, :rows]), axis=1) * self.lc
+                done = active & (size <= tol)
+                ok |= done
+                active &= ~done & np.isfinite(size)
+                if not active.any():
+                    break
+            T = X @ mech.tool
+            vals = error_columns(T, self.nominal[pi])
+            vals[~ok] = np.nan
+            out[si, pi] = vals
+            converged[si, pi] = ok
+
+    # -- the distance kernel -------------------------------------------------------------
+    def _prepare_distance(self) -> None:
+        mech, P = self.mech, self.n_poses
+        K = len(mech.limbs)
+        self._nom = self._distance_geometry([limb.chain.factors()[None]
+                                             for limb in mech.limbs])
+        R0n, t0n, t1n, un, dn, cn = (a[0] for a in self._nom)
+        self._R0n = np.ascontiguousarray(R0n)
+        self._t1n = np.ascontiguousarray(t1n)
+        cth = np.ones((P, K))
+        sth = np.zeros((P, K))
+        qP = np.zeros((P, K))
+        for k, (limb, form) in enumerate(zip(mech.limbs, self.forms)):
+            if form["R"] is not None:
+                th = self.q_nom[k][:, form["R"]]
+                cth[:, k], sth[:, k] = np.cos(th), np.sin(th)
+            if form["P"] is not None:
+                qP[:, k] = self.q_nom[k][:, form["P"]]
+        Q0, p0 = self.X[:, :3, :3], self.X[:, :3, 3]
+        rz_t1 = np.stack([cth * t1n[None, :, 0] - sth * t1n[None, :, 1],
+                          sth * t1n[None, :, 0] + cth * t1n[None, :, 1],
+                          np.broadcast_to(t1n[None, :, 2], (P, K))], axis=-1)
+        b0 = t0n[None] + np.einsum("kij,pkj->pki", R0n, rz_t1)
+        w0 = p0[:, None, :] + np.einsum("pij,kj->pki", Q0, cn) - b0
+        l0 = un[None] + qP[..., None] * dn[None]
+        L0 = np.linalg.norm(l0, axis=-1)
+        self._dist = dict(cth=cth, sth=sth, qP=qP, w0=np.ascontiguousarray(w0),
+                          l0=np.ascontiguousarray(l0), invL0=1.0 / L0,
+                          Q0=np.ascontiguousarray(Q0),
+                          Qt=np.ascontiguousarray(Q0 @ mech.tool[:3, 3]))
+        self.closure_defect = float(np.max(np.abs(np.linalg.norm(w0, axis=-1) - L0)))
+
+    def _distance_geometry(self, Fs):
+        """Per limb (stacked on axis 1): R0, t0, t1, u, d, c from factors [(S, n+1, 4, 4)]."""
+        outs = [[] for _ in range(6)]
+        ez = np.array([0.0, 0.0, 1.0])
+        for F, form in zip(Fs, self.forms):
+            S = F.shape[0]
+            if form["R"] is not None:
+                R0, t0, t1 = F[:, 0, :3, :3], F[:, 0, :3, 3], F[:, 1, :3, 3]
+            else:
+                R0, t0, t1 = np.broadcast_to(np.eye(3), (S, 3, 3)), F[:, 0, :3, 3], \
+                    np.zeros((S, 3))
+            g = form["point"].index[-1]
+            Fa = F[:, g + 1]
+            if form["P"] is not None:
+                Fb = F[:, form["P"] + 1]
+                u = Fa[:, :3, 3] + np.einsum("sij,sj->si", Fa[:, :3, :3], Fb[:, :3, 3])
+                d = Fa[:, :3, :3] @ ez
+            else:
+                u, d = Fa[:, :3, 3], np.zeros((S, 3))
+            Fn = F[:, -1]
+            c = -np.einsum("sji,sj->si", Fn[:, :3, :3], Fn[:, :3, 3])
+            for lst, a in zip(outs, (R0, t0, t1, u, d, c)):
+                lst.append(a)
+        return [np.stack(lst, axis=1) for lst in outs]
+
+    def _exact_distance(self, delta, out, converged) -> None:
+        S = delta.shape[0]
+        R0, t0, t1, u, d, c = self._distance_geometry(self.factors(delta))
+        R0n, t0n, t1n, un, dn, cn = self._nom
+        D = self._dist
+        iters = np.empty((S, self.n_poses), dtype=np.int64)
+        kernels_parallel.distance_fk(
+            np.ascontiguousarray(t0 - t0n), np.ascontiguousarray(R0 - R0n), self._R0n,
+            self._t1n, np.ascontiguousarray(t1 - t1n), np.ascontiguousarray(u - un),
+            np.ascontiguousarray(d - dn), np.ascontiguousarray(c),
+            np.ascontiguousarray(c - cn), D["cth"], D["sth"], D["qP"], D["w0"], D["l0"],
+            D["invL0"], D["Q0"], D["Qt"], TOL_MM, self.lc, MAX_ITER, out, converged, iters)
+        self.last_iterations = iters
+
+
+def _length_scale(mech: ParallelMechanism) -> float:
+    """A length (mm) that makes rotations and translations commensurate: the largest
+    distance of a joint or the platform from the base origin (at least 1 mm)."""
+    pts = [mech.home[:3, 3], (mech.home @ mech.tool)[:3, 3]]
+    for limb in mech.limbs:
+        pre = limb.chain.prefixes(limb.home_q[None])[0]
+        pts += list(pre[:, :3, 3])
+    return float(max(1.0, max(np.linalg.norm(p) for p in pts)))

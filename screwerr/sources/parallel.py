@@ -1,0 +1,156 @@
+"""Error sources of parallel mechanisms, each a virtual screw at named limb sites.
+
+A coordinate of a source (one column of ``delta``) may act in several limbs at once — a
+Delta arm's length error moves the elbows of both rods of its parallelogram — so each
+:class:`ParallelScrew` carries a list of :class:`~screwerr.mechanisms.parallel.Target`
+(limb, slot, unit screw).  Where each source acts (see docs/model.md):
+
+- ``structural``: the front-end's sites (Delta: ``R`` along u at the arm axis, ``La``
+  along the arm at the elbow, ``a1``/``a2`` along t at the elbow / platform ball, ``r``
+  along u at the platform ball, ``Lb`` along each rod; Gough-Stewart: base and platform
+  anchors, leg length offset; generic: a twist at each joint);
+- ``actuation``: the actuated joint's variable, shared by every limb it drives;
+- ``clearance``: as for serial arms (hole and pin sizes, contact direction), at the
+  joint's frame, z along its axis;
+- ``ball-clearance``: a translation of the ball centre, direction uniform on the sphere
+  (``z ~ U[-1, 1]``, ``phi ~ U[0, 2 pi)``), length the clearance (``contact``) or
+  ``c s^(1/3)`` with ``s ~ U[0, 1]`` (uniform in the ball).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..distributions import Dist
+from ..mechanisms.parallel import SCREW6, ParallelMechanism, Target
+from .base import Param, Source, _label
+from .clearance import PHI, ClearanceSource
+
+Z = Dist.from_band(-1.0, 1.0, "uniform")
+S01 = Dist.from_band(0.0, 1.0, "uniform")
+
+
+@dataclass(frozen=True)
+class ParallelScrew:
+    targets: list[Target]
+    joint: str
+    name: str
+    order: int
+
+
+def _retarget(targets: list[Target], xi: np.ndarray) -> list[Target]:
+    return [Target(t.limb, t.slot, xi) for t in targets]
+
+
+class BallClearanceSource(Source):
+    """Ball clearance: per ball (z, phi[, s]) -> the centre offset (3 coordinates)."""
+
+    contact: bool = True
+    radii: np.ndarray = np.zeros(0)
+
+    def _per(self) -> int:
+        return 2 if self.contact else 3
+
+    def screw_coords(self, x: np.ndarray) -> np.ndarray:
+        k = self._per()
+        z, phi = x[:, 0::k], x[:, 1::k]
+        r = self.radii[None, :] * (np.ones_like(z) if self.contact else np.cbrt(x[:, 2::k]))
+        rho = np.sqrt(np.maximum(1.0 - z * z, 0.0))
+        out = np.empty((x.shape[0], 3 * z.shape[1]))
+        out[:, 0::3] = r * rho * np.cos(phi)
+        out[:, 1::3] = r * rho * np.sin(phi)
+        out[:, 2::3] = r * z
+        return out
+
+    def screw_moments(self) -> tuple[np.ndarray, np.ndarray]:
+        """Mean 0; variance ``E[r^2] / 3`` per component (``c^2`` in contact, ``3 c^2 / 5``
+        uniform in the ball)."""
+        f = 1.0 / 3.0 if self.contact else 1.0 / 5.0
+        var = np.repeat(f * self.radii ** 2, 3)
+        return np.zeros(var.size), var
+
+    def screw_groups(self) -> list[str]:
+        return [f"ball-clearance.{self.params[i].joint}"
+                for i in range(0, len(self.params), self._per()) for _ in range(3)]
+
+
+def _structural(entry, index, mech: ParallelMechanism, label) -> Source:
+    src = Source("structural", index, label)
+    table = mech.structural[entry.selector]
+    for (target, pname), dist in entry.values.items():
+        sp = table[target][pname]
+        unit = "mm" if sp.kind == "length" else "rad"
+        src.params.append(Param(f"structural.{target}.{pname}_{unit}", dist, target))
+        src.screws.append(ParallelScrew(list(sp.targets), target,
+                                        f"structural.{target}.{pname}", index))
+    return src
+
+
+def _actuation(entry, index, mech: ParallelMechanism, label) -> Source:
+    src = Source("actuation", index, label)
+    for a in entry.joint_list:
+        unit = "rad" if mech.actuator_types[mech.actuators.index(a)] == "R" else "mm"
+        src.params.append(Param(f"actuation.{a}.q_{unit}", entry.values[a], a))
+        src.screws.append(ParallelScrew(list(mech.actuation[a]), a, f"actuation.{a}.q",
+                                        index))
+    return src
+
+
+def _clearance(entry, index, mech: ParallelMechanism, label) -> Source:
+    src = ClearanceSource("clearance", index, label)
+    for j in entry.joint_list:
+        src.params += [Param(f"clearance.{j}.hole_mm", entry.hole_dist, j),
+                       Param(f"clearance.{j}.pin_mm", entry.shaft_dist, j),
+                       Param(f"clearance.{j}.phi_rad", PHI, j)]
+        ts = mech.revolute[j]
+        src.screws += [ParallelScrew(_retarget(ts, SCREW6["vx"]), j, f"clearance.{j}.ex",
+                                     index),
+                       ParallelScrew(_retarget(ts, SCREW6["vy"]), j, f"clearance.{j}.ey",
+                                     index)]
+    return src
+
+
+def _ball(entry, index, mech: ParallelMechanism, label) -> Source:
+    src = BallClearanceSource("ball-clearance", index, label)
+    src.contact = bool(entry.contact)
+    src.radii = np.full(len(entry.joint_list), float(entry.value))
+    for b in entry.joint_list:
+        src.params += [Param(f"ball-clearance.{b}.z", Z, b),
+                       Param(f"ball-clearance.{b}.phi_rad", PHI, b)]
+        if not src.contact:
+            src.params.append(Param(f"ball-clearance.{b}.s", S01, b))
+        t = mech.balls[b]
+        for ax in ("vx", "vy", "vz"):
+            src.screws.append(ParallelScrew([Target(t.limb, t.slot, SCREW6[ax])], b,
+                                            f"ball-clearance.{b}.e{ax[1]}", index))
+    return src
+
+
+def build_parallel_sources(tolerances, mech: ParallelMechanism) -> list[Source]:
+    """Sources for every tolerance entry of a parallel config, in entry order."""
+    makers = {"structural": _structural, "actuation": _actuation, "clearance": _clearance,
+              "ball-clearance": _ball}
+    sources = [makers[t.source](t, i, mech, _label(t, i, t.source))
+               for i, t in enumerate(tolerances)]
+    # per unit or per motion (nested sampling): a clearance's hole and pin sizes are
+    # always per unit (as machined); directions of play follow the entry
+    for src, t in zip(sources, tolerances):
+        vary = getattr(t, "vary", "unit")
+        src.params = [Param(p.name, p.dist, p.joint,
+                            "unit" if (src.kind == "clearance" and
+                                       not p.name.endswith(".phi_rad")) else vary)
+                      for p in src.params]
+    seen: set[str] = set()
+    for src in sources:
+        renamed = []
+        for p in src.params:
+            name = p.name
+            if name in seen:
+                name = f"{src.label}.{name.split('.', 1)[1]}"
+            seen.add(name)
+            renamed.append(Param(name, p.dist, p.joint, p.vary))
+        src.params = renamed
+    return sources
+
