@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import numpy as np
+
 import math
 import sys
 
@@ -86,8 +88,20 @@ def run_summary(rec: dict, out_dir: str | None = None) -> None:
         state = "reached" if auto["reached"] else "NOT reached (max_samples hit)"
         out.print(f"samples: auto — precision {state} after {last.get('samples')} samples "
                   f"in {len(auto['rounds'])} rounds")
-    bad = rec.get("invalid_sample_poses", 0)
-    if bad:
+    conv = rec.get("convergence")
+    if conv is not None:
+        n = conv["not_converged"]
+        if n:
+            out.print(f"[yellow]warning:[/] perturbed forward kinematics did not converge for "
+                      f"{n} sample-poses on {conv['poses_affected']} poses (most: "
+                      f"{conv['worst_pose_not_converged']} at pose {conv['worst_pose']}); "
+                      f"they are flagged converged = false in cloud.parquet and left out "
+                      f"of every statistic (summary column not_converged)")
+        else:
+            out.print(f"perturbed forward kinematics: every sample-pose converged (Newton "
+                      f"steps below {conv['tolerance_mm']:g} mm)", style="dim")
+    bad = rec.get("invalid_sample_poses", 0) - (conv["not_converged"] if conv else 0)
+    if bad > 0:
         out.print(f"[yellow]warning:[/] {bad} sample-poses gave non-finite errors and are "
                   "left out of the statistics (see the count column of the summary)")
     md = rec.get("model_difference")
@@ -218,13 +232,17 @@ def validation(plan, info: dict) -> None:
     cfg = plan.cfg
     out.print(f"[bold]{cfg.name}[/]: {cfg.source_path} is valid "
               f"(config hash {cfg.config_hash[:12]})")
-    t = Table(title=f"mechanism: serial, convention {chain.convention}", title_justify="left")
-    keys = list(chain.description[0].keys()) if chain.description else []
-    for k in keys:
-        t.add_column(k)
-    for d in chain.description:
-        t.add_row(*[_val(d[k]) for k in keys])
-    out.print(t)
+    if chain is None:
+        _parallel_mechanism(plan)
+    else:
+        t = Table(title=f"mechanism: serial, convention {chain.convention}",
+                  title_justify="left")
+        keys = list(chain.description[0].keys()) if chain.description else []
+        for k in keys:
+            t.add_column(k)
+        for d in chain.description:
+            t.add_row(*[_val(d[k]) for k in keys])
+        out.print(t)
     out.print("lengths in mm, angles in rad", style="dim")
     tr = Table(title=f"trajectory: {plan.trajectory.n_poses} poses "
                      f"({cfg.trajectory.kind})", title_justify="left")
@@ -245,6 +263,37 @@ def validation(plan, info: dict) -> None:
               f"model {plan.model}; output {plan.out_dir}")
     for c in cfg.checks:
         out.print(f"check: {c.text}")
+
+
+def _parallel_mechanism(plan) -> None:
+    """Limbs of a parallel mechanism: joints base to platform, actuators, sites."""
+    prop = plan.propagator
+    mech = prop.mech
+    geo = ", ".join(f"{k} {_val(v)}" for k, v in mech.description.items()
+                    if not isinstance(v, list))
+    t = Table(title=f"mechanism: {mech.kind}, {len(mech.limbs)} limbs, "
+                    f"{mech.dof} actuators ({', '.join(mech.actuators)})"
+                    + (f"; {geo}" if geo else ""), title_justify="left")
+    for h in ("limb", "joints (base to platform)", "actuated", "closure"):
+        t.add_column(h)
+    forms = [None if mech.spherical else limb.distance_form() for limb in mech.limbs]
+    for limb, form in zip(mech.limbs, forms):
+        t.add_row(limb.name, " - ".join(f"{g.kind} {g.name}" for g in limb.groups),
+                  ", ".join(sorted(set(limb.actuated.values()))),
+                  "distance" if form is not None else
+                  ("rotation" if mech.spherical else "full"))
+    out.print(t)
+    out.print(f"exact model: {prop.solver} Newton solver, steps to "
+              f"{prop.tolerance_mm:g} mm", style="dim")
+    if len(prop.q_act):
+        units = ["deg" if jt == "R" else "mm" for jt in mech.actuator_types]
+        lo = [np.degrees(v) if u == "deg" else v for v, u in
+              zip(prop.q_act.min(axis=0), units)]
+        hi = [np.degrees(v) if u == "deg" else v for v, u in
+              zip(prop.q_act.max(axis=0), units)]
+        out.print("actuator commands along the trajectory: " + "; ".join(
+            f"{a} {fmt(a0)}..{fmt(a1)} {u}" for a, a0, a1, u in
+            zip(mech.actuators, lo, hi, units)))
 
 
 def _val(v) -> str:

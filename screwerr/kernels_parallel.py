@@ -8,7 +8,9 @@ Per sample-pose the platform deviation from its nominal pose, ``E = exp(phi)`` (
 written against the nominal ``w0_k``, ``l0_k`` so that every term is a small deviation
 (rounding stays near 1e-16 of the errors, not of the mechanism's size):
 ``f_k = (dw.(2 w0 + dw) - dl.(2 l0 + dl)) / (2 L0)`` (mm).  Full Newton with partial-
-pivoting elimination on the K x 6 system (K = 6), started at the nominal pose.
+pivoting elimination on the K x 6 system (K = 6), started at the nominal pose; it stops
+when a step is below ``tol`` or, once steps are small and shrink quadratically, when the
+next step is predicted (``C step^2``, ``C`` from the last two steps) below ``tol / 10``.
 """
 
 from __future__ import annotations
@@ -44,9 +46,9 @@ def _expm1_rot(x, y, z, M):
     M[2, 1] = a * x + b * y * z
 
 
-@nb.njit(cache=True, nogil=True)
+@nb.njit(cache=True, nogil=True, fastmath={"contract"})
 def distance_fk(dt0, dR0, R0n, t1n, dt1, du, dd, c, dc, cth, sth, qP, w0, l0, invL0,
-                Q0, Qt, tol, lc, max_iter, out, conv, iters):
+                Q0, Qt, tol, lc, max_iter, out, conv, iters, mask):
     """Exact perturbed forward kinematics of a distance-limb mechanism.
 
     Per sample s and limb k: dt0, dt1, du, dd, c, dc (S, K, 3); dR0 (S, K, 3, 3) — the
@@ -57,7 +59,7 @@ def distance_fk(dt0, dR0, R0n, t1n, dt1, du, dd, c, dc, cth, sth, qP, w0, l0, in
     (P, 3, 3) nominal platform rotations, Qt (P, 3) the tool offset ``Q0 t_tool``.
     tol (mm), lc (mm, rotation steps count as ``lc |dphi|``).  Writes out (S, P, 8)
     (dx, dy, dz, dpos, rx, ry, rz, drot; NaN where not converged), conv (S, P) bool and
-    iters (S, P) Newton steps.
+    iters (S, P) Newton steps, for the sample-poses where ``mask`` (S, P) is set.
     """
     S = dt0.shape[0]
     K = dt0.shape[1]
@@ -102,6 +104,7 @@ def distance_fk(dt0, dR0, R0n, t1n, dt1, du, dd, c, dc, cth, sth, qP, w0, l0, in
             dp2 = 0.0
             ok = False
             it = 0
+            prev = 0.0
             while it < max_iter:
                 it += 1
                 for k in range(K):
@@ -189,9 +192,15 @@ def distance_fk(dt0, dR0, R0n, t1n, dt1, du, dd, c, dc, cth, sth, qP, w0, l0, in
                 step_r = lc * max(abs(x[0]), abs(x[1]), abs(x[2]))
                 if not (step_p < 1e12 and step_r < 1e12):
                     break
-                if step_p <= tol and step_r <= tol:
+                step = max(step_p, step_r)
+                # converged: this step below tol, or (Newton converging quadratically,
+                # e_next ~ C step^2 with C ~ step / prev^2) the next one predicted below
+                # tol / 10 once steps are small
+                if step <= tol or (it >= 2 and step <= 1e-7 * lc and
+                                   step * step * step <= 0.1 * tol * prev * prev):
                     ok = True
                     break
+                prev = step
             iters[s, p] = it
             conv[s, p] = ok
             if not ok:
@@ -226,4 +235,191 @@ def distance_fk(dt0, dR0, R0n, t1n, dt1, du, dd, c, dc, cth, sth, qP, w0, l0, in
             out[s, p, 4] = fac * (Em[2, 1] - Em[1, 2])
             out[s, p, 5] = fac * (Em[0, 2] - Em[2, 0])
             out[s, p, 6] = fac * (Em[1, 0] - Em[0, 1])
+            out[s, p, 7] = ang
+
+
+@nb.njit(cache=True, nogil=True, fastmath={"contract"})
+def distance_fk_chord(dt0, dR0, R0n, t1n, dt1, du, dd, c, dc, cth, sth, qP, w0, l0,
+                      invL0, Q0, Qt, J0i, tol, lc, max_iter, out, conv, iters, retry):
+    """The same solution by the chord (simplified Newton) method, samples side by side.
+
+    Every step uses the nominal pose's inverse Jacobian ``J0i`` (P, 6, 6), so a step is
+    one residual and one 6 x 6 product per sample, with no elimination; convergence is
+    linear at the rate of the errors' size against the mechanism's (about 1e-3 per step
+    for tolerances).  It stops a sample when its step is below ``tol`` or the next one
+    (``step^2 / prev``) is predicted below ``tol / 10``.  Sample-poses that contract
+    slowly (rate above 0.25), take a rotation step above 0.1 rad or do not converge in
+    ``max_iter`` steps are flagged in ``retry`` (S, P) for the full Newton solver.
+    """
+    S = dt0.shape[0]
+    K = dt0.shape[1]
+    P = cth.shape[0]
+    a0 = np.empty((K * 3, S))
+    dwc = np.empty((K * 3, S))
+    dl = np.empty((K * 3, S))
+    Em = np.empty((9, S))
+    dp = np.empty((3, S))
+    prev = np.empty(S)
+    state = np.empty(S, np.int64)     # 0 running, 1 converged, 2 give up
+    nit = np.empty(S, np.int64)
+    fk = np.empty((6, S))
+    for p in range(P):
+        for k in range(K):
+            ct = cth[p, k]
+            st = sth[p, k]
+            r0 = ct * t1n[k, 0] - st * t1n[k, 1]
+            r1 = st * t1n[k, 0] + ct * t1n[k, 1]
+            r2 = t1n[k, 2]
+            for s in range(S):
+                e0 = ct * dt1[s, k, 0] - st * dt1[s, k, 1]
+                e1 = st * dt1[s, k, 0] + ct * dt1[s, k, 1]
+                e2 = dt1[s, k, 2]
+                for i in range(3):
+                    db = (dt0[s, k, i] + dR0[s, k, i, 0] * (r0 + e0)
+                          + dR0[s, k, i, 1] * (r1 + e1) + dR0[s, k, i, 2] * (r2 + e2)
+                          + R0n[k, i, 0] * e0 + R0n[k, i, 1] * e1 + R0n[k, i, 2] * e2)
+                    a0[3 * k + i, s] = (Q0[p, i, 0] * c[s, k, 0] + Q0[p, i, 1] * c[s, k, 1]
+                                        + Q0[p, i, 2] * c[s, k, 2])
+                    dwc[3 * k + i, s] = (Q0[p, i, 0] * dc[s, k, 0] + Q0[p, i, 1] * dc[s, k, 1]
+                                         + Q0[p, i, 2] * dc[s, k, 2]) - db
+                    dl[3 * k + i, s] = du[s, k, i] + qP[p, k] * dd[s, k, i]
+        for s in range(S):
+            for j in range(9):
+                Em[j, s] = 0.0
+            dp[0, s] = 0.0
+            dp[1, s] = 0.0
+            dp[2, s] = 0.0
+            prev[s] = 1e300
+            state[s] = 0
+            nit[s] = 0
+        for it in range(max_iter):
+            # residuals of all samples, limb by limb (simple loops: vectorised)
+            for k in range(K):
+                g0 = w0[p, k, 0]
+                g1 = w0[p, k, 1]
+                g2 = w0[p, k, 2]
+                q0 = l0[p, k, 0]
+                q1 = l0[p, k, 1]
+                q2 = l0[p, k, 2]
+                il = 0.5 * invL0[p, k]
+                for s in range(S):
+                    b0 = a0[3 * k, s]
+                    b1 = a0[3 * k + 1, s]
+                    b2 = a0[3 * k + 2, s]
+                    dw0 = dp[0, s] + Em[0, s] * b0 + Em[1, s] * b1 + Em[2, s] * b2 \
+                        + dwc[3 * k, s]
+                    dw1 = dp[1, s] + Em[3, s] * b0 + Em[4, s] * b1 + Em[5, s] * b2 \
+                        + dwc[3 * k + 1, s]
+                    dw2 = dp[2, s] + Em[6, s] * b0 + Em[7, s] * b1 + Em[8, s] * b2 \
+                        + dwc[3 * k + 2, s]
+                    h0 = dl[3 * k, s]
+                    h1 = dl[3 * k + 1, s]
+                    h2 = dl[3 * k + 2, s]
+                    fk[k, s] = il * (dw0 * (2.0 * g0 + dw0) + dw1 * (2.0 * g1 + dw1)
+                                     + dw2 * (2.0 * g2 + dw2) - h0 * (2.0 * q0 + h0)
+                                     - h1 * (2.0 * q1 + h1) - h2 * (2.0 * q2 + h2))
+            running = 0
+            for s in range(S):
+                run_s = state[s] == 0
+                running += run_s
+                x0 = -(J0i[p, 0, 0] * fk[0, s] + J0i[p, 0, 1] * fk[1, s]
+                       + J0i[p, 0, 2] * fk[2, s] + J0i[p, 0, 3] * fk[3, s]
+                       + J0i[p, 0, 4] * fk[4, s] + J0i[p, 0, 5] * fk[5, s])
+                x1 = -(J0i[p, 1, 0] * fk[0, s] + J0i[p, 1, 1] * fk[1, s]
+                       + J0i[p, 1, 2] * fk[2, s] + J0i[p, 1, 3] * fk[3, s]
+                       + J0i[p, 1, 4] * fk[4, s] + J0i[p, 1, 5] * fk[5, s])
+                x2 = -(J0i[p, 2, 0] * fk[0, s] + J0i[p, 2, 1] * fk[1, s]
+                       + J0i[p, 2, 2] * fk[2, s] + J0i[p, 2, 3] * fk[3, s]
+                       + J0i[p, 2, 4] * fk[4, s] + J0i[p, 2, 5] * fk[5, s])
+                x3 = -(J0i[p, 3, 0] * fk[0, s] + J0i[p, 3, 1] * fk[1, s]
+                       + J0i[p, 3, 2] * fk[2, s] + J0i[p, 3, 3] * fk[3, s]
+                       + J0i[p, 3, 4] * fk[4, s] + J0i[p, 3, 5] * fk[5, s])
+                x4 = -(J0i[p, 4, 0] * fk[0, s] + J0i[p, 4, 1] * fk[1, s]
+                       + J0i[p, 4, 2] * fk[2, s] + J0i[p, 4, 3] * fk[3, s]
+                       + J0i[p, 4, 4] * fk[4, s] + J0i[p, 4, 5] * fk[5, s])
+                x5 = -(J0i[p, 5, 0] * fk[0, s] + J0i[p, 5, 1] * fk[1, s]
+                       + J0i[p, 5, 2] * fk[2, s] + J0i[p, 5, 3] * fk[3, s]
+                       + J0i[p, 5, 4] * fk[4, s] + J0i[p, 5, 5] * fk[5, s])
+                t2 = x0 * x0 + x1 * x1 + x2 * x2
+                step = max(max(abs(x3), abs(x4)), max(abs(x5), lc * max(
+                    max(abs(x0), abs(x1)), abs(x2))))
+                bad = not (t2 < 1e-2 and step < 0.25 * prev[s])
+                go = 1.0 if (run_s and not bad) else 0.0
+                x0 *= go
+                x1 *= go
+                x2 *= go
+                t2 *= go
+                # E <- exp(x) E with exp(x) - I = A [x]x + B [x]x^2 (series, |x| < 0.1)
+                A = go * (1.0 - t2 / 6.0 * (1.0 - t2 / 20.0 * (1.0 - t2 / 42.0)))
+                B = go * (0.5 - t2 / 24.0 * (1.0 - t2 / 30.0 * (1.0 - t2 / 56.0)))
+                M00 = -B * (x1 * x1 + x2 * x2)
+                M11 = -B * (x0 * x0 + x2 * x2)
+                M22 = -B * (x0 * x0 + x1 * x1)
+                M01 = -A * x2 + B * x0 * x1
+                M10 = A * x2 + B * x0 * x1
+                M02 = A * x1 + B * x0 * x2
+                M20 = -A * x1 + B * x0 * x2
+                M12 = -A * x0 + B * x1 * x2
+                M21 = A * x0 + B * x1 * x2
+                e00 = Em[0, s]
+                e01 = Em[1, s]
+                e02 = Em[2, s]
+                e10 = Em[3, s]
+                e11 = Em[4, s]
+                e12 = Em[5, s]
+                e20 = Em[6, s]
+                e21 = Em[7, s]
+                e22 = Em[8, s]
+                Em[0, s] = M00 + M00 * e00 + M01 * e10 + M02 * e20 + e00
+                Em[1, s] = M01 + M00 * e01 + M01 * e11 + M02 * e21 + e01
+                Em[2, s] = M02 + M00 * e02 + M01 * e12 + M02 * e22 + e02
+                Em[3, s] = M10 + M10 * e00 + M11 * e10 + M12 * e20 + e10
+                Em[4, s] = M11 + M10 * e01 + M11 * e11 + M12 * e21 + e11
+                Em[5, s] = M12 + M10 * e02 + M11 * e12 + M12 * e22 + e12
+                Em[6, s] = M20 + M20 * e00 + M21 * e10 + M22 * e20 + e20
+                Em[7, s] = M21 + M20 * e01 + M21 * e11 + M22 * e21 + e21
+                Em[8, s] = M22 + M20 * e02 + M21 * e12 + M22 * e22 + e22
+                dp[0, s] += go * x3
+                dp[1, s] += go * x4
+                dp[2, s] += go * x5
+                done = step <= tol or (it >= 1 and step <= 1e-7 * lc and
+                                       step * step <= 0.1 * tol * prev[s])
+                nit[s] += 1 if run_s else 0
+                state[s] = (2 if bad else (1 if done else 0)) if run_s else state[s]
+                prev[s] = step if run_s else prev[s]
+            if running == 0:
+                break
+        for s in range(S):
+            iters[s, p] = nit[s]
+            if state[s] != 1:
+                conv[s, p] = False
+                retry[s, p] = True
+                for j in range(8):
+                    out[s, p, j] = np.nan
+                continue
+            conv[s, p] = True
+            retry[s, p] = False
+            ex = dp[0, s] + Em[0, s] * Qt[p, 0] + Em[1, s] * Qt[p, 1] + Em[2, s] * Qt[p, 2]
+            ey = dp[1, s] + Em[3, s] * Qt[p, 0] + Em[4, s] * Qt[p, 1] + Em[5, s] * Qt[p, 2]
+            ez = dp[2, s] + Em[6, s] * Qt[p, 0] + Em[7, s] * Qt[p, 1] + Em[8, s] * Qt[p, 2]
+            out[s, p, 0] = ex
+            out[s, p, 1] = ey
+            out[s, p, 2] = ez
+            out[s, p, 3] = math.sqrt(ex * ex + ey * ey + ez * ez)
+            c2 = 0.0
+            for j in range(9):
+                c2 += Em[j, s] * Em[j, s]
+            h = math.sqrt(c2) / _SQRT8
+            if h > 1.0:
+                h = 1.0
+            ang = 2.0 * math.asin(h)
+            if ang < 1e-3:
+                a2 = ang * ang
+                fac = 1.0 + a2 * (1.0 / 6.0 + a2 * (7.0 / 360.0 + a2 * (31.0 / 15120.0)))
+            else:
+                fac = ang / math.sin(ang)
+            fac *= 0.5
+            out[s, p, 4] = fac * (Em[7, s] - Em[5, s])
+            out[s, p, 5] = fac * (Em[2, s] - Em[6, s])
+            out[s, p, 6] = fac * (Em[3, s] - Em[1, s])
             out[s, p, 7] = ang

@@ -109,7 +109,8 @@ def limb_ik(limb, X, q0, free: list[int], spherical: bool, lc: float,
         r = closure_residual(T, X, spherical)
         S = scr[:, :rows, :][:, :, free] if spherical else scr[:, :, free]
         A = dr[None, :, None] * S * dc[None, None, :]
-        y = min_norm_solve(A, -dr[None, :] * r)
+        # a limb alone may have idle motions (a rod's spin): the pseudo-inverse
+        y = (np.linalg.pinv(A, rcond=1e-10) @ (-dr[None, :] * r)[..., None])[..., 0]
         step = y * dc[None, :]
         step = np.where(np.isfinite(step), step, 0.0)
         lim = np.pi / 4
@@ -261,7 +262,7 @@ class ParallelPropagator:
     """
 
     def __init__(self, mech: ParallelMechanism, sources, X: np.ndarray,
-                 solver: str = "auto") -> None:
+                 solver: str = "auto", method: str = "chord") -> None:
         self.mech = mech
         self.X = np.ascontiguousarray(X, dtype=np.float64)
         self.screws = [vs for src in sources for vs in src.screws]
@@ -285,6 +286,7 @@ class ParallelPropagator:
         if solver == "auto":
             solver = "distance" if self.forms is not None and len(mech.limbs) == 6 else "generic"
         self.solver = solver
+        self.method = method          # distance kernel: "chord" (then Newton) | "newton"
         self._local = threading.local()
         self._J = None
         self._check_singular()
@@ -524,6 +526,10 @@ class ParallelPropagator:
                           Q0=np.ascontiguousarray(Q0),
                           Qt=np.ascontiguousarray(Q0 @ mech.tool[:3, 3]))
         self.closure_defect = float(np.max(np.abs(np.linalg.norm(w0, axis=-1) - L0)))
+        # the closure Jacobian at the nominal pose, for the chord method
+        a = np.einsum("pij,kj->pki", Q0, cn)
+        J0 = np.concatenate([np.cross(a, w0), w0], axis=-1) / L0[..., None]   # (P, K, 6)
+        self._dist["J0i"] = np.ascontiguousarray(np.linalg.inv(J0))
 
     def _distance_geometry(self, Fs):
         """Per limb (stacked on axis 1): R0, t0, t1, u, d, c from factors [(S, n+1, 4, 4)]."""
@@ -556,13 +562,22 @@ class ParallelPropagator:
         R0n, t0n, t1n, un, dn, cn = self._nom
         D = self._dist
         iters = np.empty((S, self.n_poses), dtype=np.int64)
-        kernels_parallel.distance_fk(
-            np.ascontiguousarray(t0 - t0n), np.ascontiguousarray(R0 - R0n), self._R0n,
-            self._t1n, np.ascontiguousarray(t1 - t1n), np.ascontiguousarray(u - un),
-            np.ascontiguousarray(d - dn), np.ascontiguousarray(c),
-            np.ascontiguousarray(c - cn), D["cth"], D["sth"], D["qP"], D["w0"], D["l0"],
-            D["invL0"], D["Q0"], D["Qt"], TOL_MM, self.lc, MAX_ITER, out, converged, iters)
+        args = (np.ascontiguousarray(t0 - t0n), np.ascontiguousarray(R0 - R0n), self._R0n,
+                self._t1n, np.ascontiguousarray(t1 - t1n), np.ascontiguousarray(u - un),
+                np.ascontiguousarray(d - dn), np.ascontiguousarray(c),
+                np.ascontiguousarray(c - cn), D["cth"], D["sth"], D["qP"], D["w0"],
+                D["l0"], D["invL0"], D["Q0"], D["Qt"])
+        retry = np.empty((S, self.n_poses), dtype=bool)
+        if self.method == "chord":
+            kernels_parallel.distance_fk_chord(*args, D["J0i"], TOL_MM, self.lc, MAX_ITER,
+                                               out, converged, iters, retry)
+        else:
+            retry[:] = True
+        if retry.any():
+            kernels_parallel.distance_fk(*args, TOL_MM, self.lc, MAX_ITER, out, converged,
+                                         iters, retry)
         self.last_iterations = iters
+        self.last_retries = int(retry.sum())
 
 
 def _length_scale(mech: ParallelMechanism) -> float:
