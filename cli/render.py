@@ -279,7 +279,7 @@ def _parallel_mechanism(plan) -> None:
     forms = [None if mech.spherical else limb.distance_form() for limb in mech.limbs]
     for limb, form in zip(mech.limbs, forms):
         t.add_row(limb.name, " - ".join(f"{g.kind} {g.name}" for g in limb.groups),
-                  ", ".join(sorted(set(limb.actuated.values()))),
+                  ", ".join(dict.fromkeys(limb.actuated[k] for k in sorted(limb.actuated))),
                   "distance" if form is not None else
                   ("rotation" if mech.spherical else "full"))
     out.print(t)

@@ -343,6 +343,27 @@ class ParallelPropagator:
         return A, V, drow, dc
 
     def _check_singular(self) -> None:
+        """Raise PoseError at a pose where a limb's joints lose rank (its actuator would
+        do nothing: an inverse-kinematics singularity) or the closure with the actuators
+        held does (the platform would move freely: a forward singularity)."""
+        rows = 3 if self.mech.spherical else 6
+        for i, limb in enumerate(self.mech.limbs):
+            q = self.q_nom[i]
+            _, scr = limb_state(limb.chain, q, limb.chain.factors()[None], self.mech.spherical)
+            dr, dc = _scales(self.lc, rows, limb.chain.joint_types)
+            Ls = dr[None, :, None] * scr[:, :rows, :] * dc[None, None, :]
+            sv = np.linalg.svd(Ls, compute_uv=False)
+            k = min(rows, limb.chain.n_joints)
+            ratio = sv[:, k - 1] / sv[:, 0]
+            bad = ~(ratio > 1e-8)
+            if bad.any():
+                p = int(np.argmax(bad))
+                raise PoseError(p, f"trajectory pose {p} at "
+                                   f"{_describe_pose(self.X, p, self.mech.tool)} is singular "
+                                   f"for limb {limb.name}: its joints lose rank there "
+                                   f"(smallest/largest singular value {ratio[p]:.2g}), so "
+                                   f"its actuator command is not defined; choose poses "
+                                   f"away from it")
         A, _, drow, dc = self._closure_matrices()
         As = drow[None, :, None] * A * dc[None, None, :]
         sv = np.linalg.svd(As, compute_uv=False)

@@ -688,18 +688,19 @@ def test_missing_trajectory_file(tmp_path):
 
 
 @pytest.mark.parametrize("kind", ["delta", "gough-stewart", "rupu", "spherical2"])
-def test_parallel_kinds_not_supported(tmp_path, kind):
+def test_parallel_kind_with_serial_keys(tmp_path, kind):
+    # a parallel kind takes its own geometry keys: the serial ones are unknown there
     text = SCARA.replace("  kind: serial", f"  kind: {kind}")
     e = error(tmp_path, text)
-    assert (e.path, e.line) == ("mechanism.kind", line_of(text, f"kind: {kind}"))
-    assert e.message == f"mechanism kind '{kind}' is not supported yet (serial only in this version)"
+    assert (e.path, e.line) == ("mechanism.convention", line_of(text, "convention:"))
+    assert e.message.startswith("unknown key 'convention'")
 
 
 def test_unknown_mechanism_kind(tmp_path):
     e = error(tmp_path, SCARA.replace("  kind: serial", "  kind: seriall"))
     assert e.path == "mechanism.kind"
     assert e.message == ("unknown mechanism kind 'seriall'; did you mean 'serial'? expected "
-                         "one of serial")
+                         "one of serial, delta, gough-stewart, rupu, spherical2, parallel")
     e = error(tmp_path, SCARA.replace("  kind: serial\n", ""))
     assert e.path == "mechanism" and "missing key 'kind'" in e.message
 
@@ -996,7 +997,11 @@ def test_schema_accepts_samples():
 @pytest.mark.parametrize("path", _shipped_configs(), ids=lambda p: p.name)
 def test_shipped_configs_load(path):
     cfg = load_config(path)
-    assert cfg.mechanism.joints and cfg.config_hash
+    if cfg.mechanism.kind == "serial":
+        assert cfg.mechanism.joints and cfg.config_hash
+    else:
+        mech = cfg.mechanism.model()
+        assert mech.limbs and mech.actuators and cfg.config_hash
 
 
 def test_no_os_dependence_in_paths(tmp_path):

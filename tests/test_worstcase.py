@@ -65,7 +65,7 @@ def test_component_extremes_against_brute_force():
     P, m = 4, 8
     J = RNG.normal(size=(P, 6, m + 2))
     reg = {"centre": np.r_[RNG.normal(size=m) * 0.1, 0.0, 0.0],
-           "half": np.r_[RNG.uniform(0, 1, size=m), 0.0, 0.0], "discs": [(m, m + 1, 0.4)]}
+           "half": np.r_[RNG.uniform(0, 1, size=m), 0.0, 0.0], "discs": [((m, m + 1), 0.4)]}
     lo, hi = component_extremes(J, reg)
     th = np.linspace(0, 2 * np.pi, 3600, endpoint=False)
     best_hi, best_lo = np.full((P, 6), -np.inf), np.full((P, 6), np.inf)
@@ -78,6 +78,37 @@ def test_component_extremes_against_brute_force():
         best_lo = np.minimum(best_lo, (base[:, :, None] + disc).min(-1))
     np.testing.assert_allclose(hi, best_hi, rtol=1e-6)
     np.testing.assert_allclose(lo, best_lo, rtol=1e-6)
+
+
+def test_ball_regions_against_dense_sampling():
+    """A ball clearance is a ball of its radius: component extremes r |J[cols]| and the
+    certified maximal norm against dense points on the sphere."""
+    P, m = 3, 4
+    J = RNG.normal(size=(P, 6, m + 3))
+    reg = {"centre": np.r_[RNG.normal(size=m) * 0.1, 0.0, 0.0, 0.0],
+           "half": np.r_[RNG.uniform(0, 1, size=m), 0.0, 0.0, 0.0],
+           "discs": [((m, m + 1, m + 2), 0.3)]}
+    lo, hi = component_extremes(J, reg)
+    g = RNG.normal(size=(20000, 3))
+    ball = 0.3 * g / np.linalg.norm(g, axis=1, keepdims=True)
+    best_hi = np.full((P, 6), -np.inf)
+    for s in itertools.product((-1.0, 1.0), repeat=m):
+        d = reg["centre"][:m] + np.array(s) * reg["half"][:m]
+        vals = (J[:, :, :m] @ d)[:, :, None] + np.einsum("prl,nl->prn", J[:, :, m:], ball)
+        best_hi = np.maximum(best_hi, vals.max(-1))
+    assert (hi >= best_hi - 1e-12).all()
+    np.testing.assert_allclose(hi, best_hi, rtol=2e-3)
+    np.testing.assert_allclose(lo, 2 * (J[:, :, :m] @ reg["centre"][:m]) - hi, rtol=1e-12)
+    J3 = J[:, :3, :]
+    c = J3 @ reg["centre"]
+    res = max_norm(J3, c, reg["half"], [0.3 * J3[:, :, m:]])
+    dense = np.zeros(P)
+    for s in itertools.product((-1.0, 1.0), repeat=m):
+        d = reg["centre"][:m] + np.array(s) * reg["half"][:m]
+        y = (J3[:, :, :m] @ d)[:, :, None] + np.einsum("prl,nl->prn", J3[:, :, m:], ball)
+        dense = np.maximum(dense, np.linalg.norm(y, axis=1).max(-1))
+    assert (res["value"] >= dense * (1 - 1e-12)).all()
+    np.testing.assert_allclose(res["value"], dense, rtol=2e-3)
 
 
 def test_worstcase_file_bounds_every_first_order_sample(tmp_path):

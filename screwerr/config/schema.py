@@ -532,7 +532,8 @@ class _JointEntry(_Model):
                           f"expected {', '.join(s + ':' for s in allowed)}", sel)
         names = catalogue[sel]
         val = getattr(self, sel)
-        if val == "all" or (sel == "joints" and "joints" not in self.model_fields_set):
+        if val is None or val == "all" or (sel == "joints" and
+                                           "joints" not in self.model_fields_set):
             self._joint_list = list(names)
         else:
             for k, name in enumerate(val):
@@ -720,6 +721,10 @@ class ClearanceTolerance(_JointEntry):
         return self
 
     def _resolve_parallel(self, pm) -> None:
+        if pm.spherical:
+            raise Problem("pin clearance translates a joint, and the rotation-only closure "
+                          "of a spherical mechanism is blind to translations; model axis "
+                          "tilts with source: structural (wx, wy) instead", "source")
         self._select({"joints": list(pm.revolute)}, "joints")
         if not self._joint_list:
             raise Problem("clearance applies to revolute joints; this mechanism has none",

@@ -618,14 +618,10 @@ def generic(limbs_spec: list[dict], home, *, tool=None, spherical=False, centre=
             p = np.asarray(j["point"], float)
             jt = j["type"]
             if jt in ("R", "P"):
-                F = frame_z(j["axis"], p) if jt == "R" else frame_z(j["axis"], p)
-                b.goto(F)
+                b.goto(frame_z(j["axis"], p))
                 b.site(j["name"])
-                if jt == "R":
-                    b.revolute(j["name"], j.get("home", 0.0), actuator=j.get("actuator"))
-                else:
-                    b.goto(frame_z(j["axis"], p))
-                    b.prismatic(j["name"], 0.0, actuator=j.get("actuator"))
+                joint = b.revolute if jt == "R" else b.prismatic
+                joint(j["name"], j.get("home", 0.0), actuator=j.get("actuator"))
             elif jt == "U":
                 b.goto(frame_axes(np.eye(3), p))
                 b.site(j["name"])
