@@ -31,7 +31,7 @@ from .mechanisms.parallel import ParallelMechanism
 from .propagate import FactorProgram, error_columns
 
 TOL_MM = 1e-12           # exact model: Newton step below this (mm, and lc * rad)
-GENERIC_TOL_MM = 1e-10   # the generic solver's products carry rounding of the geometry
+GENERIC_TOL_MM = 1e-12   # the same for the generic solver (see _exact_generic)
 MAX_ITER = 30
 
 
@@ -415,9 +415,14 @@ class ParallelPropagator:
         S = delta.shape[0]
         if out is None:
             out = np.empty((S, self.n_poses, kernels.N_OUT))
-        G = np.matmul(delta, self.jacobian_matrix) if self.m else np.zeros(
-            (S, self.n_poses * 6))
-        kernels.linear_finish(np.ascontiguousarray(G).reshape(S, self.n_poses, 6), out)
+        G = getattr(self._local, "G", None)
+        if G is None or G.shape != (S, self.n_poses * 6):
+            G = self._local.G = np.empty((S, self.n_poses * 6))
+        if self.m:
+            np.matmul(delta, self.jacobian_matrix, out=G)
+        else:
+            G[:] = 0.0
+        kernels.linear_finish(G.reshape(S, self.n_poses, 6), out)
         return out
 
     # -- exact ---------------------------------------------------------------------------
@@ -479,6 +484,7 @@ class ParallelPropagator:
             qs = [self.q_nom[i][pi].copy() for i in range(L)]
             ok = np.zeros(B, bool)
             active = np.ones(B, bool)
+            prev = np.full(B, np.inf)
             for _ in range(max_iter):
                 A = np.zeros((B, rows * L, rows + len(types)))
                 r = np.empty((B, rows * L))
@@ -505,9 +511,14 @@ class ParallelPropagator:
                     qs[i][:, pas] += step[:, c0:c0 + len(pas)]
                     c0 += len(pas)
                 size = np.max(np.abs(y[:, :rows]), axis=1) * self.lc
-                done = active & (size <= tol)
+                # a step below tol, or (quadratic convergence, e_next ~ size^3 / prev^2)
+                # the next one predicted below tol / 10: the products of 4 x 4 matrices
+                # with 1000 mm entries round near 1e-13 mm, so steps stall there
+                done = active & ((size <= tol) | ((size <= 1e-7 * self.lc) &
+                                                  (size ** 3 <= 0.1 * tol * prev ** 2)))
                 ok |= done
                 active &= ~done & np.isfinite(size)
+                prev = np.where(active, size, prev)
                 if not active.any():
                     break
             T = X @ mech.tool
