@@ -93,7 +93,7 @@ def min_norm_solve(A, b):
 
 
 def limb_ik(limb, X, q0, free: list[int], spherical: bool, lc: float,
-            tol: float = 1e-11, max_iter: int = 60):
+            tol: float = 1e-13, max_iter: int = 60):
     """Newton on one limb's closure with the joints ``free`` unknown.
 
     X (P, 4, 4), q0 (P, n) start (the other joints held) -> q (P, n), residual (P,)
@@ -104,6 +104,7 @@ def limb_ik(limb, X, q0, free: list[int], spherical: bool, lc: float,
     rows = 3 if spherical else 6
     types = [limb.chain.joint_types[k] for k in free]
     dr, dc = _scales(lc, rows, types)
+    last = np.inf
     for _ in range(max_iter):
         T, scr = limb_state(limb.chain, q, F, spherical)
         r = closure_residual(T, X, spherical)
@@ -117,8 +118,10 @@ def limb_ik(limb, X, q0, free: list[int], spherical: bool, lc: float,
         big = np.max(np.abs(y), axis=1, keepdims=True)
         step = np.where(big > lim, step * (lim / np.maximum(big, lim)), step)
         q[:, free] += step
-        if np.max(np.abs(y)) * lc < tol:
-            break
+        size = np.max(np.abs(y)) * lc
+        if size < tol or (size < 1e-9 and size >= 0.5 * last):
+            break                   # converged, or stalled at rounding
+        last = size
     T, _ = limb_state(limb.chain, q, F, spherical)
     r = closure_residual(T, X, spherical)
     if spherical:
@@ -162,7 +165,15 @@ def distance_actuator(limb, form, X) -> tuple[np.ndarray, np.ndarray]:
         dth = np.arccos(np.clip(ratio, -1.0, 1.0))
         h = limb.home_q[form["R"]]
         r1, r2 = _wrap(base + dth - h) + h, _wrap(base - dth - h) + h
-        return np.where(np.abs(r1 - h) <= np.abs(r2 - h), r1, r2), ok
+        th = np.where(np.abs(r1 - h) <= np.abs(r2 - h), r1, r2)
+        # polish: arccos near +-1 keeps only half the digits; two Newton steps on
+        # A cos t + B sin t - C = 0 restore them where the root is simple
+        for _ in range(2):
+            g = A * np.cos(th) + B * np.sin(th) - K
+            dg = -A * np.sin(th) + B * np.cos(th)
+            safe = ok & (np.abs(dg) > 1e-6 * np.maximum(rho, 1e-300))
+            th = np.where(safe, th - g / np.where(safe, dg, 1.0), th)
+        return th, ok
     b = F[0][:3, 3]
     D = np.linalg.norm(cw - b, axis=1)
     if form["P"] is None:
@@ -310,7 +321,7 @@ class ParallelPropagator:
         mech, P = self.mech, self.n_poses
         rows = 3 if mech.spherical else 6
         nx = rows
-        blocks, types = [], []
+        types = []
         for limb in mech.limbs:
             types += [limb.chain.joint_types[k] for k in limb.passive]
         n_pass = len(types)

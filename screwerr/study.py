@@ -32,7 +32,7 @@ from .errors import InputError
 from .mechanisms import serial
 from .propagate import COLUMNS, SerialPropagator
 from .sources import build_sources
-from .trajectory import JointTrajectory, from_config as trajectory_from_config
+from .trajectory import from_config as trajectory_from_config
 
 STATS = ("mean", "std", "min", "max", "p50", "p95", "p99")
 

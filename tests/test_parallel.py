@@ -21,7 +21,7 @@ from screwerr import lie, sampling
 from screwerr.config import load_config
 from screwerr.errors import ConfigError
 from screwerr.mechanisms import parallel as pm
-from screwerr.parallel import (GENERIC_TOL_MM, ParallelPropagator, _length_scale, distance_actuator,
+from screwerr.parallel import (ParallelPropagator, _length_scale, distance_actuator,
                                limb_ik, limb_state)
 from screwerr.sources.parallel import BallClearanceSource
 from screwerr.study import _block, _param_slices, prepare, run
@@ -155,7 +155,8 @@ def _check_zero_errors(prop, tol=1e-12):
     assert conv.all() and np.abs(e).max() < tol
     # the generic Newton (the oracle) is as good as its documented tolerance
     g, c = prop.exact_generic(np.zeros((2, prop.m)))
-    assert c.all() and np.abs(g).max() < GENERIC_TOL_MM
+    # the full-chain products round near 1e-15 rad, times 1000 mm lever arms
+    assert c.all() and np.abs(g).max() < 1e-10
     np.testing.assert_array_equal(prop.nominal, prop.X @ prop.mech.tool)
 
 

@@ -31,7 +31,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .. import lie
-from .serial import SerialChain, Slot, _prod
+from .serial import SerialChain, Slot
 
 
 def frame_z(axis, point=(0.0, 0.0, 0.0), x_hint=None) -> np.ndarray:
