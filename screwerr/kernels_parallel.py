@@ -23,6 +23,21 @@ import numpy as np
 _SQRT8 = math.sqrt(8.0)
 
 
+# a converged pose farther than this from the nominal one has left the assembly mode
+# (Newton jumped to another solution of the closures): counted as not converged
+FAR_FRACTION = 0.1          # of the mechanism's size lc, in position
+FAR_ROTATION = 0.2          # rad
+_FAR_CHORD = 2.0 * math.sqrt(2.0) * math.sin(FAR_ROTATION / 2.0)   # |E - I|_F there
+
+
+@nb.njit(cache=True, nogil=True, inline="always")
+def _far(d0, d1, d2, e00, e01, e02, e10, e11, e12, e20, e21, e22, lc):
+    c2 = (e00 * e00 + e01 * e01 + e02 * e02 + e10 * e10 + e11 * e11 + e12 * e12
+          + e20 * e20 + e21 * e21 + e22 * e22)
+    return (max(abs(d0), abs(d1), abs(d2)) > FAR_FRACTION * lc
+            or c2 > _FAR_CHORD * _FAR_CHORD)
+
+
 @nb.njit(cache=True, nogil=True, inline="always")
 def _expm1_rot(x, y, z, M):
     """M = exp([v]x) - I for v = (x, y, z), accurate for small |v|."""
@@ -201,6 +216,9 @@ def distance_fk(dt0, dR0, R0n, t1n, dt1, du, dd, c, dc, cth, sth, qP, w0, l0, in
                     ok = True
                     break
                 prev = step
+            if ok and _far(dp0, dp1, dp2, Em[0, 0], Em[0, 1], Em[0, 2], Em[1, 0], Em[1, 1],
+                           Em[1, 2], Em[2, 0], Em[2, 1], Em[2, 2], lc):
+                ok = False
             iters[s, p] = it
             conv[s, p] = ok
             if not ok:
@@ -391,6 +409,10 @@ def distance_fk_chord(dt0, dR0, R0n, t1n, dt1, du, dd, c, dc, cth, sth, qP, w0, 
                 break
         for s in range(S):
             iters[s, p] = nit[s]
+            if state[s] == 1 and _far(dp[0, s], dp[1, s], dp[2, s], Em[0, s], Em[1, s],
+                                      Em[2, s], Em[3, s], Em[4, s], Em[5, s], Em[6, s],
+                                      Em[7, s], Em[8, s], lc):
+                state[s] = 2
             if state[s] != 1:
                 conv[s, p] = False
                 retry[s, p] = True

@@ -534,6 +534,11 @@ class ParallelPropagator:
                     break
             T = X @ mech.tool
             vals = error_columns(T, self.nominal[pi])
+            # a pose far from the nominal one has left the assembly mode (as the kernel)
+            dev = X[:, :3, 3] - self.X[pi, :3, 3]
+            ang = lie.rotation_angle(X[:, :3, :3], self.X[pi, :3, :3])
+            ok &= ~((np.max(np.abs(dev), axis=1) > kernels_parallel.FAR_FRACTION * self.lc)
+                    | (ang > kernels_parallel.FAR_ROTATION))
             vals[~ok] = np.nan
             out[si, pi] = vals
             converged[si, pi] = ok

@@ -446,7 +446,7 @@ def test_cli_reports_non_converged_samples(tmp_path):
     summary = pd.read_parquet(out / "summary.parquet")
     assert cloud["converged"].dtype == bool
     n_bad = int((~cloud["converged"]).sum())
-    assert 0.1 * len(cloud) < n_bad < 0.6 * len(cloud)
+    assert 0.1 * len(cloud) < n_bad < 0.95 * len(cloud)     # includes left-the-assembly-mode
     assert rec["convergence"]["not_converged"] == n_bad
     assert rec["invalid_sample_poses"] == n_bad
     assert int(summary["not_converged"].sum()) == n_bad
@@ -521,6 +521,27 @@ def test_pin_clearance_on_a_spherical_mechanism_is_refused(tmp_path):
         "trajectory:", "  - {source: clearance, joints: all, fit: '10 H7/g6'}\ntrajectory:"))
     with pytest.raises(ConfigError, match="tolerances.2.source.*rotation-only closure"):
         load_config(path)
+
+
+def test_far_solutions_count_as_not_converged():
+    # a huge actuation error: Newton may converge to another assembly mode far away;
+    # the kernel and the generic solver both refuse such poses
+    from screwerr.mechanisms import parallel as pm
+    from screwerr.parallel import ParallelPropagator
+    from screwerr.sources.parallel import ParallelScrew
+
+    mech = pm.delta(200, 50, 400, 950, 40, 40)
+
+    class Act:
+        screws = [ParallelScrew(mech.actuation["c1"], "c1", "a", 0)]
+
+    prop = ParallelPropagator(mech, [Act()], lie.trans(0.0, 0.0, 800.0)[None])
+    d = np.array([[0.0], [3.0], [1e-3]])
+    v, conv = prop.exact(d), np.empty((3, 1), bool)
+    prop.exact(d, converged=conv)
+    g, cg = prop.exact_generic(d)
+    assert conv[:, 0].tolist() == [True, False, True] and cg[:, 0].tolist() == [True, False, True]
+    assert np.isnan(v[1]).all() and np.isfinite(v[[0, 2]]).all()
 
 
 # -- 8. ball clearance sampling -----------------------------------------------------------------------
