@@ -39,6 +39,33 @@ def _far(d0, d1, d2, e00, e01, e02, e10, e11, e12, e20, e21, e22, lc):
 
 
 @nb.njit(cache=True, nogil=True, inline="always")
+def _write_errors(out, s, p, d0, d1, d2, e00, e01, e02, e10, e11, e12, e20, e21, e22, Qt):
+    """out[s, p] = the error columns of the platform deviation (E - I = e, dp = d): the
+    tool point ``d + (E - I) Q0 t`` and the rotation of E (chord angle, log vector)."""
+    ex = d0 + e00 * Qt[p, 0] + e01 * Qt[p, 1] + e02 * Qt[p, 2]
+    ey = d1 + e10 * Qt[p, 0] + e11 * Qt[p, 1] + e12 * Qt[p, 2]
+    ez = d2 + e20 * Qt[p, 0] + e21 * Qt[p, 1] + e22 * Qt[p, 2]
+    out[s, p, 0] = ex
+    out[s, p, 1] = ey
+    out[s, p, 2] = ez
+    out[s, p, 3] = math.sqrt(ex * ex + ey * ey + ez * ez)
+    c2 = (e00 * e00 + e01 * e01 + e02 * e02 + e10 * e10 + e11 * e11 + e12 * e12
+          + e20 * e20 + e21 * e21 + e22 * e22)
+    h = min(math.sqrt(c2) / _SQRT8, 1.0)
+    ang = 2.0 * math.asin(h)
+    if ang < 1e-3:
+        a2 = ang * ang
+        fac = 1.0 + a2 * (1.0 / 6.0 + a2 * (7.0 / 360.0 + a2 * (31.0 / 15120.0)))
+    else:
+        fac = ang / math.sin(ang)
+    fac *= 0.5
+    out[s, p, 4] = fac * (e21 - e12)
+    out[s, p, 5] = fac * (e02 - e20)
+    out[s, p, 6] = fac * (e10 - e01)
+    out[s, p, 7] = ang
+
+
+@nb.njit(cache=True, nogil=True, inline="always")
 def _expm1_rot(x, y, z, M):
     """M = exp([v]x) - I for v = (x, y, z), accurate for small |v|."""
     t2 = x * x + y * y + z * z
@@ -225,35 +252,8 @@ def distance_fk(dt0, dR0, R0n, t1n, dt1, du, dd, c, dc, cth, sth, qP, w0, l0, in
                 for j in range(8):
                     out[s, p, j] = np.nan
                 continue
-            # -- outputs: tool point and rotation error of E
-            t0_ = Qt[p, 0]
-            t1_ = Qt[p, 1]
-            t2_ = Qt[p, 2]
-            ex = dp0 + Em[0, 0] * t0_ + Em[0, 1] * t1_ + Em[0, 2] * t2_
-            ey = dp1 + Em[1, 0] * t0_ + Em[1, 1] * t1_ + Em[1, 2] * t2_
-            ez = dp2 + Em[2, 0] * t0_ + Em[2, 1] * t1_ + Em[2, 2] * t2_
-            out[s, p, 0] = ex
-            out[s, p, 1] = ey
-            out[s, p, 2] = ez
-            out[s, p, 3] = math.sqrt(ex * ex + ey * ey + ez * ez)
-            c2 = 0.0
-            for i in range(3):
-                for j in range(3):
-                    c2 += Em[i, j] * Em[i, j]
-            h = math.sqrt(c2) / _SQRT8
-            if h > 1.0:
-                h = 1.0
-            ang = 2.0 * math.asin(h)
-            if ang < 1e-3:
-                a2 = ang * ang
-                fac = 1.0 + a2 * (1.0 / 6.0 + a2 * (7.0 / 360.0 + a2 * (31.0 / 15120.0)))
-            else:
-                fac = ang / math.sin(ang)
-            fac *= 0.5
-            out[s, p, 4] = fac * (Em[2, 1] - Em[1, 2])
-            out[s, p, 5] = fac * (Em[0, 2] - Em[2, 0])
-            out[s, p, 6] = fac * (Em[1, 0] - Em[0, 1])
-            out[s, p, 7] = ang
+            _write_errors(out, s, p, dp0, dp1, dp2, Em[0, 0], Em[0, 1], Em[0, 2], Em[1, 0],
+                          Em[1, 1], Em[1, 2], Em[2, 0], Em[2, 1], Em[2, 2], Qt)
 
 
 @nb.njit(cache=True, nogil=True, fastmath={"contract"})
@@ -421,27 +421,6 @@ def distance_fk_chord(dt0, dR0, R0n, t1n, dt1, du, dd, c, dc, cth, sth, qP, w0, 
                 continue
             conv[s, p] = True
             retry[s, p] = False
-            ex = dp[0, s] + Em[0, s] * Qt[p, 0] + Em[1, s] * Qt[p, 1] + Em[2, s] * Qt[p, 2]
-            ey = dp[1, s] + Em[3, s] * Qt[p, 0] + Em[4, s] * Qt[p, 1] + Em[5, s] * Qt[p, 2]
-            ez = dp[2, s] + Em[6, s] * Qt[p, 0] + Em[7, s] * Qt[p, 1] + Em[8, s] * Qt[p, 2]
-            out[s, p, 0] = ex
-            out[s, p, 1] = ey
-            out[s, p, 2] = ez
-            out[s, p, 3] = math.sqrt(ex * ex + ey * ey + ez * ez)
-            c2 = 0.0
-            for j in range(9):
-                c2 += Em[j, s] * Em[j, s]
-            h = math.sqrt(c2) / _SQRT8
-            if h > 1.0:
-                h = 1.0
-            ang = 2.0 * math.asin(h)
-            if ang < 1e-3:
-                a2 = ang * ang
-                fac = 1.0 + a2 * (1.0 / 6.0 + a2 * (7.0 / 360.0 + a2 * (31.0 / 15120.0)))
-            else:
-                fac = ang / math.sin(ang)
-            fac *= 0.5
-            out[s, p, 4] = fac * (Em[7, s] - Em[5, s])
-            out[s, p, 5] = fac * (Em[2, s] - Em[6, s])
-            out[s, p, 6] = fac * (Em[3, s] - Em[1, s])
-            out[s, p, 7] = ang
+            _write_errors(out, s, p, dp[0, s], dp[1, s], dp[2, s], Em[0, s], Em[1, s],
+                          Em[2, s], Em[3, s], Em[4, s], Em[5, s], Em[6, s], Em[7, s],
+                          Em[8, s], Qt)

@@ -28,7 +28,7 @@ import numpy as np
 from . import kernels, kernels_parallel, lie
 from .errors import ScrewerrError
 from .mechanisms.parallel import ParallelMechanism
-from .propagate import FactorProgram, error_columns
+from .propagate import FactorProgram, error_columns, first_order
 
 TOL_MM = 1e-12           # exact model: Newton step below this (mm, and lc * rad)
 GENERIC_TOL_MM = 1e-12   # the same for the generic solver (see _exact_generic)
@@ -359,24 +359,18 @@ class ParallelPropagator:
         held does (the platform would move freely: a forward singularity)."""
         rows = 3 if self.mech.spherical else 6
         for i, limb in enumerate(self.mech.limbs):
-            q = self.q_nom[i]
-            _, scr = limb_state(limb.chain, q, limb.chain.factors()[None], self.mech.spherical)
+            _, scr = limb_state(limb.chain, self.q_nom[i], limb.chain.factors()[None],
+                                self.mech.spherical)
             dr, dc = _scales(self.lc, rows, limb.chain.joint_types)
-            Ls = dr[None, :, None] * scr[:, :rows, :] * dc[None, None, :]
-            sv = np.linalg.svd(Ls, compute_uv=False)
-            k = min(rows, limb.chain.n_joints)
-            ratio = sv[:, k - 1] / sv[:, 0]
-            bad = ~(ratio > 1e-8)
-            if bad.any():
-                p = int(np.argmax(bad))
-                raise PoseError(p, f"trajectory pose {p} at "
-                                   f"{_describe_pose(self.X, p, self.mech.tool)} is singular "
-                                   f"for limb {limb.name}: its joints lose rank there "
-                                   f"(smallest/largest singular value {ratio[p]:.2g}), so "
-                                   f"its actuator command is not defined; choose poses "
-                                   f"away from it")
+            self._rank_check(dr[None, :, None] * scr[:, :rows, :] * dc[None, None, :],
+                             f"singular for limb {limb.name}: its joints lose rank there",
+                             "so its actuator command is not defined")
         A, _, drow, dc = self._closure_matrices()
-        As = drow[None, :, None] * A * dc[None, None, :]
+        self._rank_check(drow[None, :, None] * A * dc[None, None, :],
+                         "singular: the closure equations lose rank there",
+                         "the platform is not held")
+
+    def _rank_check(self, As: np.ndarray, what: str, meaning: str) -> None:
         sv = np.linalg.svd(As, compute_uv=False)
         k = min(As.shape[1], As.shape[2])
         ratio = sv[:, k - 1] / sv[:, 0]
@@ -384,9 +378,9 @@ class ParallelPropagator:
         if bad.any():
             p = int(np.argmax(bad))
             raise PoseError(p, f"trajectory pose {p} at "
-                               f"{_describe_pose(self.X, p, self.mech.tool)} is singular: "
-                               f"the closure equations lose rank there (smallest/largest "
-                               f"singular value {ratio[p]:.2g}); choose poses away from it")
+                               f"{_describe_pose(self.X, p, self.mech.tool)} is {what} "
+                               f"(smallest/largest singular value {ratio[p]:.2g}), {meaning}; "
+                               f"choose poses away from it")
 
     @property
     def jacobian(self) -> np.ndarray:
@@ -424,17 +418,10 @@ class ParallelPropagator:
     def linear(self, delta: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
         """First-order errors, delta (S, m) -> (S, P, 8)."""
         S = delta.shape[0]
-        if out is None:
-            out = np.empty((S, self.n_poses, kernels.N_OUT))
         G = getattr(self._local, "G", None)
         if G is None or G.shape != (S, self.n_poses * 6):
             G = self._local.G = np.empty((S, self.n_poses * 6))
-        if self.m:
-            np.matmul(delta, self.jacobian_matrix, out=G)
-        else:
-            G[:] = 0.0
-        kernels.linear_finish(G.reshape(S, self.n_poses, 6), out)
-        return out
+        return first_order(delta, self.jacobian_matrix, self.n_poses, G, out)
 
     # -- exact ---------------------------------------------------------------------------
     def factors(self, delta: np.ndarray) -> list[np.ndarray]:

@@ -132,12 +132,23 @@ class SerialPropagator:
     def linear(self, delta: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
         """First-order errors, delta (S, m) -> (S, P, 8)."""
         S = delta.shape[0]
-        if out is None:
-            out = np.empty((S, self.n_poses, kernels.N_OUT))
-        G = self._scratch("G", (S, self.n_poses * 6))
-        np.matmul(delta, self.jacobian_matrix, out=G)
-        kernels.linear_finish(G.reshape(S, self.n_poses, 6), out)
-        return out
+        return first_order(delta, self.jacobian_matrix, self.n_poses,
+                           self._scratch("G", (S, self.n_poses * 6)), out)
+
+
+def first_order(delta: np.ndarray, Jm: np.ndarray, n_poses: int, G: np.ndarray,
+                out: np.ndarray | None = None) -> np.ndarray:
+    """``delta`` (S, m) through the Jacobian laid out as ``Jm`` (m, P * 6): one GEMM into
+    the work array ``G`` (S, P * 6), then the norms -> out (S, P, 8)."""
+    S = delta.shape[0]
+    if out is None:
+        out = np.empty((S, n_poses, kernels.N_OUT))
+    if Jm.shape[0]:
+        np.matmul(delta, Jm, out=G)
+    else:
+        G[:] = 0.0
+    kernels.linear_finish(G.reshape(S, n_poses, 6), out)
+    return out
 
 
 class FactorProgram:

@@ -92,15 +92,20 @@ def build_sources(tolerances, chain) -> list[Source]:
               "actuation": actuation.make}
     sources = [makers[t.source](t, i, chain, _label(t, i, t.source))
                for i, t in enumerate(tolerances)]
-    # per-unit or per-motion (nested sampling); a clearance's hole and pin sizes are
-    # always per unit (as machined), its contact direction follows the entry
+    return finish(sources, tolerances)
+
+
+def finish(sources: list[Source], tolerances) -> list[Source]:
+    """Per-unit or per-motion sampling of every parameter (nested sampling: a
+    clearance's hole and pin sizes are always per unit, as machined; its contact
+    direction follows the entry), and unique parameter names (later duplicates get the
+    entry label)."""
     for src, t in zip(sources, tolerances):
         vary = getattr(t, "vary", "unit")
         src.params = [Param(p.name, p.dist, p.joint,
                             "unit" if (src.kind == "clearance" and
                                        not p.name.endswith(".phi_rad")) else vary)
                       for p in src.params]
-    # parameter names must be unique: later duplicates get the entry label
     seen: set[str] = set()
     for src in sources:
         renamed = []

@@ -25,7 +25,7 @@ import numpy as np
 
 from ..distributions import Dist
 from ..mechanisms.parallel import SCREW6, ParallelMechanism, Target
-from .base import Param, Source, _label
+from .base import Param, Source, _label, finish
 from .clearance import PHI, ClearanceSource
 
 Z = Dist.from_band(-1.0, 1.0, "uniform")
@@ -134,23 +134,5 @@ def build_parallel_sources(tolerances, mech: ParallelMechanism) -> list[Source]:
               "ball-clearance": _ball}
     sources = [makers[t.source](t, i, mech, _label(t, i, t.source))
                for i, t in enumerate(tolerances)]
-    # per unit or per motion (nested sampling): a clearance's hole and pin sizes are
-    # always per unit (as machined); directions of play follow the entry
-    for src, t in zip(sources, tolerances):
-        vary = getattr(t, "vary", "unit")
-        src.params = [Param(p.name, p.dist, p.joint,
-                            "unit" if (src.kind == "clearance" and
-                                       not p.name.endswith(".phi_rad")) else vary)
-                      for p in src.params]
-    seen: set[str] = set()
-    for src in sources:
-        renamed = []
-        for p in src.params:
-            name = p.name
-            if name in seen:
-                name = f"{src.label}.{name.split('.', 1)[1]}"
-            seen.add(name)
-            renamed.append(Param(name, p.dist, p.joint, p.vary))
-        src.params = renamed
-    return sources
+    return finish(sources, tolerances)
 
