@@ -521,7 +521,7 @@ def run(plan: Plan, *, workers: int = 1,
         t2 = time.perf_counter()
         summary = _summary_frame(plan, res, cols)
         extremes = trajectory_extremes(res, t_s, cols)
-        checks = evaluate_checks(plan.cfg.checks, extremes)
+        checks = evaluate_checks(plan.cfg.checks, _check_columns(plan, extremes))
         record = _record(plan, workers, extremes, checks, started)
         bound = stats.quantile_error_bound()
         record["quantiles"] = {
@@ -648,6 +648,18 @@ def run(plan: Plan, *, workers: int = 1,
                 w.abort()
         raise
     return record
+
+
+def _check_columns(plan: Plan, extremes: dict) -> dict:
+    """The columns checks read: with ``model: linear`` a check on ``dpos_mm`` reads the
+    run's ``dpos_mm_lin`` (the only model run), as ``spec:`` does."""
+    if plan.model != "linear":
+        return extremes
+    out = dict(extremes)
+    for c in COLUMNS:
+        if c not in out and c + "_lin" in extremes:
+            out[c] = extremes[c + "_lin"]
+    return out
 
 
 def _summary_frame(plan: Plan, res: dict, cols: list[str]):

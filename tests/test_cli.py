@@ -318,3 +318,14 @@ def test_a_failing_block_does_not_hang_the_workers(tmp_path, monkeypatch):
                             str(tmp_path / "o"), "--samples", "20000", "--workers", "2"])
     assert r.exit_code == 3
     assert not (tmp_path / "o" / "cloud.parquet").exists()
+
+
+def test_checks_read_the_first_order_columns_under_model_linear(tmp_path):
+    out = tmp_path / "lin"
+    r = invoke("run", ROOT / "configs" / "puma560.yaml", "--out", out, "--samples", 300,
+               "--model", "linear")
+    assert r.exit_code == 0, r.output
+    rec = json.loads((out / "run.json").read_text())
+    for c in rec["checks"]:
+        assert c["passed"] and "reason" not in c
+        assert c["value"] == rec["trajectory_max"][c["column"] + "_lin"][c["stat"]]["value"]
