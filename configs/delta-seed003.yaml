@@ -2,7 +2,7 @@
 # screw theory): active arm La = 400 mm, passive rods Lb = 950 mm, each error source at
 # 0.1 mm / 0.1 deg.  The paper does not give R, r, a1, a2; R = 200, r = 50, a1 = a2 = 40
 # reach every pose of its workspace scans (X and Y in [-600, 600] mm at z = 800, Z in
-# [650, 1000] mm on the axis): the arm angles stay in [-49, 92] deg (`screwerr validate`).
+# [650, 1000] mm on the axis): the arm angles stay in [-22, 75] deg (`screwerr validate`).
 #
 # `screwerr run` runs every source at once (the paper's combined case);
 # `screwerr sweep` runs one point per error source, then the combined case scaled to
