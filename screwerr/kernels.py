@@ -16,6 +16,20 @@ _SQRT8 = math.sqrt(8.0)
 
 
 @nb.njit(cache=True, nogil=True, inline="always")
+def chord_angle(c2):
+    """Rotation angle from the squared chord ``c2 = ||R - R0||_F^2`` (exact at
+    micro-radians, unlike arccos((tr - 1) / 2)) and ``ang / (2 sin ang)``, which turns
+    the skew part of ``R R0^T`` into the rotation vector."""
+    ang = 2.0 * math.asin(min(math.sqrt(c2) / _SQRT8, 1.0))
+    if ang < 1e-3:
+        a2 = ang * ang
+        f = 1.0 + a2 * (1.0 / 6.0 + a2 * (7.0 / 360.0 + a2 * (31.0 / 15120.0)))
+    else:
+        f = ang / math.sin(ang)
+    return ang, 0.5 * f
+
+
+@nb.njit(cache=True, nogil=True, inline="always")
 def _rotation_error(r00, r01, r02, r10, r11, r12, r20, r21, r22, R0, p, out, s):
     """Rotation error of R = (rij) against R0[p]: writes rx, ry, rz, drot into out[s, p, 4:]."""
     a00 = R0[p, 0, 0]; a01 = R0[p, 0, 1]; a02 = R0[p, 0, 2]
@@ -25,10 +39,7 @@ def _rotation_error(r00, r01, r02, r10, r11, r12, r20, r21, r22, R0, p, out, s):
     c2 = ((r00 - a00) ** 2 + (r01 - a01) ** 2 + (r02 - a02) ** 2
           + (r10 - a10) ** 2 + (r11 - a11) ** 2 + (r12 - a12) ** 2
           + (r20 - a20) ** 2 + (r21 - a21) ** 2 + (r22 - a22) ** 2)
-    h = math.sqrt(c2) / _SQRT8
-    if h > 1.0:
-        h = 1.0
-    ang = 2.0 * math.asin(h)
+    ang, f = chord_angle(c2)
     # skew part of dR = R R0^T: (dR - dR^T) / 2 = sin(ang) [axis]x
     d21 = r20 * a10 + r21 * a11 + r22 * a12
     d12 = r10 * a20 + r11 * a21 + r12 * a22
@@ -36,12 +47,6 @@ def _rotation_error(r00, r01, r02, r10, r11, r12, r20, r21, r22, R0, p, out, s):
     d20 = r20 * a00 + r21 * a01 + r22 * a02
     d10 = r10 * a00 + r11 * a01 + r12 * a02
     d01 = r00 * a10 + r01 * a11 + r02 * a12
-    if ang < 1e-3:
-        a2 = ang * ang
-        f = 1.0 + a2 * (1.0 / 6.0 + a2 * (7.0 / 360.0 + a2 * (31.0 / 15120.0)))
-    else:
-        f = ang / math.sin(ang)
-    f *= 0.5
     out[s, p, 4] = f * (d21 - d12)
     out[s, p, 5] = f * (d02 - d20)
     out[s, p, 6] = f * (d10 - d01)

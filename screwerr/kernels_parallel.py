@@ -20,7 +20,8 @@ import math
 import numba as nb
 import numpy as np
 
-_SQRT8 = math.sqrt(8.0)
+from .kernels import chord_angle
+
 
 
 # a converged pose farther than this from the nominal one has left the assembly mode
@@ -51,14 +52,7 @@ def _write_errors(out, s, p, d0, d1, d2, e00, e01, e02, e10, e11, e12, e20, e21,
     out[s, p, 3] = math.sqrt(ex * ex + ey * ey + ez * ez)
     c2 = (e00 * e00 + e01 * e01 + e02 * e02 + e10 * e10 + e11 * e11 + e12 * e12
           + e20 * e20 + e21 * e21 + e22 * e22)
-    h = min(math.sqrt(c2) / _SQRT8, 1.0)
-    ang = 2.0 * math.asin(h)
-    if ang < 1e-3:
-        a2 = ang * ang
-        fac = 1.0 + a2 * (1.0 / 6.0 + a2 * (7.0 / 360.0 + a2 * (31.0 / 15120.0)))
-    else:
-        fac = ang / math.sin(ang)
-    fac *= 0.5
+    ang, fac = chord_angle(c2)
     out[s, p, 4] = fac * (e21 - e12)
     out[s, p, 5] = fac * (e02 - e20)
     out[s, p, 6] = fac * (e10 - e01)
