@@ -276,7 +276,7 @@ def _parallel_mechanism(plan) -> None:
                     + (f"; {geo}" if geo else ""), title_justify="left")
     for h in ("limb", "joints (base to platform)", "actuated", "closure"):
         t.add_column(h)
-    forms = [None if mech.spherical else limb.distance_form() for limb in mech.limbs]
+    forms = mech.limb_forms()
     for limb, form in zip(mech.limbs, forms):
         t.add_row(limb.name, " - ".join(f"{g.kind} {g.name}" for g in limb.groups),
                   ", ".join(dict.fromkeys(limb.actuated[k] for k in sorted(limb.actuated))),

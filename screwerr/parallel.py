@@ -28,7 +28,7 @@ import numpy as np
 from . import kernels, kernels_parallel, lie
 from .errors import ScrewerrError
 from .mechanisms.parallel import ParallelMechanism
-from .propagate import FactorProgram, error_columns, first_order
+from .propagate import FactorProgram, Propagator, error_columns
 
 TOL_MM = 1e-12           # exact model: Newton step below this (mm, and lc * rad)
 GENERIC_TOL_MM = 1e-12   # the same for the generic solver (see _exact_generic)
@@ -44,7 +44,7 @@ class PoseError(ScrewerrError):
 
 
 # -- limb kinematics ---------------------------------------------------------------------
-def limb_state(chain, q, F, spherical: bool):
+def limb_state(chain, q, F):
     """Limb end pose and spatial joint screws.
 
     q (B, n), F (B or 1, n + 1, 4, 4) -> T (B, 4, 4), screws (B, 6, n).
@@ -106,10 +106,9 @@ def limb_ik(limb, X, q0, free: list[int], spherical: bool, lc: float,
     dr, dc = _scales(lc, rows, types)
     last = np.inf
     for _ in range(max_iter):
-        T, scr = limb_state(limb.chain, q, F, spherical)
+        T, scr = limb_state(limb.chain, q, F)
         r = closure_residual(T, X, spherical)
-        S = scr[:, :rows, :][:, :, free] if spherical else scr[:, :, free]
-        A = dr[None, :, None] * S * dc[None, None, :]
+        A = dr[None, :, None] * scr[:, :rows][:, :, free] * dc[None, None, :]
         # a limb alone may have idle motions (a rod's spin): the pseudo-inverse
         y = (np.linalg.pinv(A, rcond=1e-10) @ (-dr[None, :] * r)[..., None])[..., 0]
         step = y * dc[None, :]
@@ -122,7 +121,7 @@ def limb_ik(limb, X, q0, free: list[int], spherical: bool, lc: float,
         if size < tol or (size < 1e-9 and size >= 0.5 * last):
             break                   # converged, or stalled at rounding
         last = size
-    T, _ = limb_state(limb.chain, q, F, spherical)
+    T, _ = limb_state(limb.chain, q, F)
     r = closure_residual(T, X, spherical)
     if spherical:
         res = lc * np.linalg.norm(r, axis=1)
@@ -200,24 +199,22 @@ def nominal_ik(mech: ParallelMechanism, X: np.ndarray, lc: float) -> tuple[np.nd
     Raises PoseError for an unreachable pose.
     """
     P = X.shape[0]
-    forms = [None if mech.spherical else limb.distance_form() for limb in mech.limbs]
+    forms = mech.limb_forms()
     act_vals: dict[str, list[tuple[str, np.ndarray]]] = {a: [] for a in mech.actuators}
     qs = []
     for limb, form in zip(mech.limbs, forms):
         q0 = np.broadcast_to(limb.home_q, (P, limb.chain.n_joints)).copy()
         if form is not None:
-            for key in ("R", "P"):
-                k = form[key]
-                if k is None:
-                    continue
-                v, ok = distance_actuator(limb, form, X)
-                if not ok.all():
-                    p = int(np.argmin(ok))
-                    raise PoseError(p, f"trajectory pose {p} at {_describe_pose(X, p, mech.tool)}"
-                                       f" is unreachable: limb {limb.name} cannot reach it "
-                                       f"(the {'arm' if key == 'R' else 'leg'} would need "
-                                       f"a distance it cannot span)")
-                q0[:, k] = v
+            key = "R" if form["R"] is not None else "P"
+            v, ok = distance_actuator(limb, form, X)
+            if not ok.all():
+                p = int(np.argmin(ok))
+                raise PoseError(p, f"trajectory pose {p} at {_describe_pose(X, p, mech.tool)}"
+                                   f" is unreachable: limb {limb.name} cannot reach it "
+                                   f"(the {'arm' if key == 'R' else 'leg'} would need "
+                                   f"a distance it cannot span)")
+            if form[key] is not None:
+                q0[:, form[key]] = v
             free = limb.passive
         else:
             free = list(range(limb.chain.n_joints))
@@ -262,7 +259,7 @@ def nominal_ik(mech: ParallelMechanism, X: np.ndarray, lc: float) -> tuple[np.nd
     return q_act, qs
 
 
-class ParallelPropagator:
+class ParallelPropagator(Propagator):
     """Exact and first-order error models of a parallel mechanism along platform poses.
 
     mech: the mechanism; sources: error sources whose screws carry ``targets``
@@ -300,6 +297,7 @@ class ParallelPropagator:
         self.method = method          # distance kernel: "chord" (then Newton) | "newton"
         self._local = threading.local()
         self._J = None
+        self._ift = None
         self._check_singular()
         if solver == "distance":
             self._prepare_distance()
@@ -315,52 +313,71 @@ class ParallelPropagator:
         return TOL_MM if self.solver == "distance" else GENERIC_TOL_MM
 
     # -- first order -------------------------------------------------------------------
-    def _closure_matrices(self):
-        """Scaled IFT system at the nominal poses: A (P, rows, 6 + n_pass), the error
-        screws V (P, rows, m), and the row / column scales."""
-        mech, P = self.mech, self.n_poses
-        rows = 3 if mech.spherical else 6
-        nx = rows
-        types = []
-        for limb in mech.limbs:
+    @property
+    def _rows(self) -> int:
+        """Closure equations per limb: 6, or the 3 rotations of a spherical platform."""
+        return 3 if self.mech.spherical else 6
+
+    def _unknown_scales(self) -> tuple[np.ndarray, np.ndarray]:
+        """Row scales of the stacked closures (rotation rows 1, translation rows 1 / lc)
+        and column scales of the unknowns (platform twist, then every limb's passive
+        joints; lengths times lc), so that the systems are well conditioned."""
+        rows = self._rows
+        types = ["R"] * 3 + (["P"] * 3 if rows == 6 else [])
+        for limb in self.mech.limbs:
             types += [limb.chain.joint_types[k] for k in limb.passive]
-        n_pass = len(types)
-        L = len(mech.limbs)
-        A = np.zeros((P, rows * L, nx + n_pass))
-        V = np.zeros((P, rows * L, self.m))
-        dr, dc = _scales(self.lc, rows, ["R"] * 3 + (["P"] * 3 if rows == 6 else []) + types)
-        c0 = nx
-        for i, limb in enumerate(mech.limbs):
-            q = self.q_nom[i]
-            _, scr = limb_state(limb.chain, q, limb.chain.factors()[None], mech.spherical)
+        dr, dc = _scales(self.lc, rows, types)
+        return np.tile(dr, len(self.mech.limbs)), dc
+
+    def _closure_system(self, scrs: list[np.ndarray]) -> np.ndarray:
+        """The stacked linearised closures ``[-I  S_i]`` (B, rows * L, rows + n_pass)
+        from every limb's joint screws ``scrs[i]`` (B, 6, n_i)."""
+        rows, limbs = self._rows, self.mech.limbs
+        n_pass = sum(len(limb.passive) for limb in limbs)
+        A = np.zeros((scrs[0].shape[0], rows * len(limbs), rows + n_pass))
+        c0 = rows
+        for i, (limb, scr) in enumerate(zip(limbs, scrs)):
             pas = limb.passive
-            r0 = rows * i
-            A[:, r0:r0 + rows, :nx] = -np.eye(rows)
-            A[:, r0:r0 + rows, c0:c0 + len(pas)] = scr[:, :rows, :][:, :, pas]
+            A[:, rows * i:rows * (i + 1), :rows] = -np.eye(rows)
+            A[:, rows * i:rows * (i + 1), c0:c0 + len(pas)] = scr[:, :rows][:, :, pas]
             c0 += len(pas)
+        return A
+
+    def _closure_matrices(self):
+        """Scaled IFT system at the nominal poses (built once): A (P, rows * L,
+        rows + n_pass), the error screws V (P, rows * L, m), and the row / column
+        scales."""
+        if self._ift is not None:
+            return self._ift
+        mech, P, rows = self.mech, self.n_poses, self._rows
+        scrs = [limb_state(limb.chain, q, limb.chain.factors()[None])[1]
+                for limb, q in zip(mech.limbs, self.q_nom)]
+        A = self._closure_system(scrs)
+        V = np.zeros((P, rows * len(mech.limbs), self.m))
+        for i, limb in enumerate(mech.limbs):
             cols = self.limb_cols[i]
-            if cols.size:
-                slots, xis = [], []
-                for col in cols:
-                    for t in self.screws[col].targets:
-                        if t.limb == i:
-                            slots.append(t.slot)
-                            xis.append(t.xi)
-                Xs = limb.chain.slot_transforms(q, slots)                   # (P, k, 4, 4)
-                sp = np.einsum("pkij,kj->pki", lie.adjoint(Xs), np.stack(xis))
-                for j, col in enumerate(cols):
-                    V[:, r0:r0 + rows, col] += sp[:, j, :rows]
-        drow = np.tile(dr, L)
-        return A, V, drow, dc
+            if not cols.size:
+                continue
+            slots, xis = [], []
+            for col in cols:
+                for t in self.screws[col].targets:
+                    if t.limb == i:
+                        slots.append(t.slot)
+                        xis.append(t.xi)
+            Xs = limb.chain.slot_transforms(self.q_nom[i], slots)       # (P, k, 4, 4)
+            sp = np.einsum("pkij,kj->pki", lie.adjoint(Xs), np.stack(xis))
+            for j, col in enumerate(cols):
+                V[:, rows * i:rows * (i + 1), col] += sp[:, j, :rows]
+        self._ift = (A, V) + self._unknown_scales()
+        return self._ift
 
     def _check_singular(self) -> None:
         """Raise PoseError at a pose where a limb's joints lose rank (its actuator would
         do nothing: an inverse-kinematics singularity) or the closure with the actuators
         held does (the platform would move freely: a forward singularity)."""
-        rows = 3 if self.mech.spherical else 6
+        rows = self._rows
         for i, limb in enumerate(self.mech.limbs):
-            _, scr = limb_state(limb.chain, self.q_nom[i], limb.chain.factors()[None],
-                                self.mech.spherical)
+            _, scr = limb_state(limb.chain, self.q_nom[i], limb.chain.factors()[None])
             dr, dc = _scales(self.lc, rows, limb.chain.joint_types)
             self._rank_check(dr[None, :, None] * scr[:, :rows, :] * dc[None, None, :],
                              f"singular for limb {limb.name}: its joints lose rank there",
@@ -408,21 +425,6 @@ class ParallelPropagator:
         J[:, 0:3], J[:, 3:6] = v, w
         return J
 
-    @property
-    def jacobian_matrix(self) -> np.ndarray:
-        if getattr(self, "_Jm", None) is None:
-            self._Jm = np.ascontiguousarray(
-                np.transpose(self.jacobian, (2, 0, 1)).reshape(self.m, -1))
-        return self._Jm
-
-    def linear(self, delta: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
-        """First-order errors, delta (S, m) -> (S, P, 8)."""
-        S = delta.shape[0]
-        G = getattr(self._local, "G", None)
-        if G is None or G.shape != (S, self.n_poses * 6):
-            G = self._local.G = np.empty((S, self.n_poses * 6))
-        return first_order(delta, self.jacobian_matrix, self.n_poses, G, out)
-
     # -- exact ---------------------------------------------------------------------------
     def factors(self, delta: np.ndarray) -> list[np.ndarray]:
         """Per limb the perturbed factors (S, n + 1, 4, 4)."""
@@ -467,13 +469,9 @@ class ParallelPropagator:
         mech, P = self.mech, self.n_poses
         S = delta.shape[0]
         Fs = self.factors(delta)
-        rows = 3 if mech.spherical else 6
+        rows = self._rows
         L = len(mech.limbs)
-        types = []
-        for limb in mech.limbs:
-            types += [limb.chain.joint_types[k] for k in limb.passive]
-        dr, dc = _scales(self.lc, rows, ["R"] * 3 + (["P"] * 3 if rows == 6 else []) + types)
-        drow = np.tile(dr, L)
+        drow, dc = self._unknown_scales()
         sidx, pidx = np.divmod(np.arange(S * P), P)
         for b0 in range(0, S * P, chunk):
             si, pi = sidx[b0:b0 + chunk], pidx[b0:b0 + chunk]
@@ -484,16 +482,13 @@ class ParallelPropagator:
             active = np.ones(B, bool)
             prev = np.full(B, np.inf)
             for _ in range(max_iter):
-                A = np.zeros((B, rows * L, rows + len(types)))
                 r = np.empty((B, rows * L))
-                c0 = rows
+                scrs = []
                 for i, limb in enumerate(mech.limbs):
-                    T, scr = limb_state(limb.chain, qs[i], Fs[i][si], mech.spherical)
+                    T, scr = limb_state(limb.chain, qs[i], Fs[i][si])
                     r[:, rows * i:rows * (i + 1)] = closure_residual(T, X, mech.spherical)
-                    pas = limb.passive
-                    A[:, rows * i:rows * (i + 1), :rows] = -np.eye(rows)
-                    A[:, rows * i:rows * (i + 1), c0:c0 + len(pas)] = scr[:, :rows][:, :, pas]
-                    c0 += len(pas)
+                    scrs.append(scr)
+                A = self._closure_system(scrs)
                 As = drow[None, :, None] * A * dc[None, None, :]
                 y = min_norm_solve(As, -drow[None, :] * r)
                 y = np.where(np.isfinite(y), y, np.nan)

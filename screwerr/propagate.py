@@ -32,7 +32,47 @@ class _Insert:
     xis: np.ndarray     # (len(cols), 6) unit screws
 
 
-class SerialPropagator:
+class Propagator:
+    """What the serial and the parallel propagators share: per-thread work arrays and
+    the first-order model, one GEMM through ``jacobian`` (P, 6, m), which the subclass
+    provides with ``m``, ``n_poses`` and a ``threading.local`` ``_local``."""
+
+    def _scratch(self, name: str, shape: tuple[int, ...]) -> np.ndarray:
+        """A per-thread work array, reused from block to block.
+
+        Fresh multi-megabyte arrays cost more in page faults than the kernels that fill
+        them; each worker thread keeps its own.
+        """
+        buf = getattr(self._local, name, None)
+        if buf is None or buf.shape != shape:
+            buf = np.empty(shape)
+            setattr(self._local, name, buf)
+        return buf
+
+    @property
+    def jacobian_matrix(self) -> np.ndarray:
+        """The Jacobian laid out for one GEMM: (m, P * 6), C-contiguous."""
+        if getattr(self, "_Jm", None) is None:
+            self._Jm = np.ascontiguousarray(
+                np.transpose(self.jacobian, (2, 0, 1)).reshape(self.m, -1))
+        return self._Jm
+
+    def linear(self, delta: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
+        """First-order errors, delta (S, m) -> (S, P, 8): one GEMM into a work array
+        (S, P * 6), then the norms."""
+        S, P = delta.shape[0], self.n_poses
+        if out is None:
+            out = np.empty((S, P, kernels.N_OUT))
+        G = self._scratch("G", (S, P * 6))
+        if self.m:
+            np.matmul(delta, self.jacobian_matrix, out=G)
+        else:
+            G[:] = 0.0
+        kernels.linear_finish(G.reshape(S, P, 6), out)
+        return out
+
+
+class SerialPropagator(Propagator):
     """Exact and first-order error models of one chain along one trajectory.
 
     chain: the canonical chain; sources: error sources (their screws fix the columns of
@@ -61,18 +101,6 @@ class SerialPropagator:
     @property
     def n_poses(self) -> int:
         return self.q.shape[0]
-
-    def _scratch(self, name: str, shape: tuple[int, ...]) -> np.ndarray:
-        """A per-thread work array, reused from block to block.
-
-        Fresh multi-megabyte arrays cost more in page faults than the kernels that fill
-        them; each worker thread keeps its own.
-        """
-        buf = getattr(self._local, name, None)
-        if buf is None or buf.shape != shape:
-            buf = np.empty(shape)
-            setattr(self._local, name, buf)
-        return buf
 
     # -- exact -------------------------------------------------------------------------
     def perturbed_factors(self, delta: np.ndarray, out: np.ndarray | None = None
@@ -121,34 +149,6 @@ class SerialPropagator:
         J[:, 3:6, :] = np.moveaxis(w, 1, 2)
         return J
 
-    @property
-    def jacobian_matrix(self) -> np.ndarray:
-        """The Jacobian laid out for one GEMM: (m, P * 6), C-contiguous."""
-        if getattr(self, "_Jm", None) is None:
-            self._Jm = np.ascontiguousarray(
-                np.transpose(self.jacobian, (2, 0, 1)).reshape(self.m, -1))
-        return self._Jm
-
-    def linear(self, delta: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
-        """First-order errors, delta (S, m) -> (S, P, 8)."""
-        S = delta.shape[0]
-        return first_order(delta, self.jacobian_matrix, self.n_poses,
-                           self._scratch("G", (S, self.n_poses * 6)), out)
-
-
-def first_order(delta: np.ndarray, Jm: np.ndarray, n_poses: int, G: np.ndarray,
-                out: np.ndarray | None = None) -> np.ndarray:
-    """``delta`` (S, m) through the Jacobian laid out as ``Jm`` (m, P * 6): one GEMM into
-    the work array ``G`` (S, P * 6), then the norms -> out (S, P, 8)."""
-    S = delta.shape[0]
-    if out is None:
-        out = np.empty((S, n_poses, kernels.N_OUT))
-    if Jm.shape[0]:
-        np.matmul(delta, Jm, out=G)
-    else:
-        G[:] = 0.0
-    kernels.linear_finish(G.reshape(S, n_poses, 6), out)
-    return out
 
 
 class FactorProgram:

@@ -145,7 +145,7 @@ def _gs_anchors():
 def _check_limbs_close(mech, prop, tol=1e-9):
     """Every limb's chain at its nominal joints reaches the platform pose."""
     for i, limb in enumerate(mech.limbs):
-        T, _ = limb_state(limb.chain, prop.q_nom[i], limb.chain.factors()[None], False)
+        T, _ = limb_state(limb.chain, prop.q_nom[i], limb.chain.factors()[None])
         assert np.abs(T - prop.X).max() < tol, limb.name
 
 
@@ -679,3 +679,30 @@ def test_generic_prismatic_home_is_the_joint_value_at_home(tmp_path):
     L = np.linalg.norm(np.einsum("pij,kj->pki", gen.X[:, :3, :3], p) + gen.X[:, None, :3, 3]
                        - b[None], axis=-1)
     np.testing.assert_allclose(gen.q_act, L, rtol=0, atol=1e-9)
+
+
+def test_a_limb_with_two_actuators_is_not_a_distance_limb():
+    # an actuated arm and an actuated leg around one distance: one equation cannot fix
+    # both commands, so the limb goes to the full-closure solver
+    from screwerr.mechanisms.parallel import LimbBuilder
+
+    def limb(leg_actuated: bool):
+        b = LimbBuilder("l")
+        b.goto(pm.frame_z([0.0, 1.0, 0.0], [100.0, 0.0, 0.0]))
+        b.revolute("arm", 0.0, actuator="a")
+        b.goto(b.current @ lie.trans_x(50.0))
+        b.spherical("s1")
+        b.goto(pm.frame_z([0.0, 0.0, 1.0], b.current[:3, 3]))
+        b.prismatic("leg", 300.0, actuator="b" if leg_actuated else None)
+        b.spherical("s2")
+        return b.build(lie.trans(150.0, 0.0, 300.0))
+
+    assert limb(True).distance_form() is None
+    assert limb(False).distance_form() is None        # a passive P is no rigid rod
+    b = LimbBuilder("l")
+    b.goto(pm.frame_z([0.0, 1.0, 0.0], [100.0, 0.0, 0.0]))
+    b.revolute("arm", 0.0, actuator="a")
+    b.spherical("s1")
+    b.goto(b.current @ lie.trans_z(300.0))
+    b.spherical("s2")
+    assert b.build(lie.trans(100.0, 0.0, 300.0)).distance_form()["R"] == 0

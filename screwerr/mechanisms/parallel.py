@@ -19,7 +19,7 @@ Error *sites* are named slots in a limb; every site is a frame in which a virtua
 ``(w, v)`` is inserted: everything distal to it (towards the platform) is displaced.
 
 A limb that reads ``[one actuated R] - point joint (U or S) - [one actuated P] - S`` with
-rigid links between is a **distance limb**: the closure reduces to one equation, the
+rigid links between, and at most one of the two actuators, is a **distance limb**: the closure reduces to one equation, the
 distance between the two joint centres (the rod or leg length), which the fast Newton
 kernel solves (see :mod:`screwerr.parallel`).
 """
@@ -97,7 +97,8 @@ class Limb:
         """The distance reduction of this limb, or None.
 
         Returns ``{"R": k or None, "point": group, "P": k or None, "S": group}`` when the
-        limb reads [actuated R] - U|S - [actuated P] - S with nothing else between.
+        limb reads [actuated R] - U|S - [actuated P] - S with nothing else between and
+        at most one of the two actuators.
         """
         gs = self.groups
         i = 0
@@ -110,6 +111,8 @@ class Limb:
         out["point"] = gs[i]
         i += 1
         if i < len(gs) and gs[i].kind == "P" and gs[i].actuator is not None:
+            if out["R"] is not None:
+                return None         # two actuators, one distance: not a distance limb
             out["P"] = gs[i].index[0]
             i += 1
         if i != len(gs) - 1 or gs[i].kind != "S":
@@ -271,19 +274,14 @@ class ParallelMechanism:
     def dof(self) -> int:
         return len(self.actuators)
 
-    def actuator_slots(self) -> list[list[tuple[int, int]]]:
-        """Per actuator: the (limb, chain joint) pairs it drives."""
-        out: list[list[tuple[int, int]]] = [[] for _ in self.actuators]
-        for i, limb in enumerate(self.limbs):
-            for k, a in limb.actuated.items():
-                out[self.actuators.index(a)].append((i, k))
-        return out
+    def limb_forms(self) -> list[dict | None]:
+        """Per limb its distance reduction, or None (every limb of a spherical
+        platform: only its rotations close)."""
+        return [None if self.spherical else limb.distance_form() for limb in self.limbs]
 
     def distance_forms(self) -> list[dict] | None:
         """The distance reduction of every limb, or None when one limb has none."""
-        if self.spherical:
-            return None
-        forms = [limb.distance_form() for limb in self.limbs]
+        forms = self.limb_forms()
         return None if any(f is None for f in forms) else forms
 
 
