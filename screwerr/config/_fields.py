@@ -328,3 +328,16 @@ class Model(BaseModel):
             fail(f"expected a mapping of keys ({', '.join(cls.model_fields)}), "
                  f"got {describe(data)}")
         return data
+
+
+class Placement(Model):
+    """A rigid placement: translation ``xyz`` (mm) and roll-pitch-yaw ``rpy`` (rad) about
+    the fixed x, y, z axes, ``R = Rz(yaw) Ry(pitch) Rx(roll)``."""
+
+    xyz: Vec3Length = (0.0, 0.0, 0.0)
+    rpy: Vec3Angle = (0.0, 0.0, 0.0)
+
+    def matrix(self):
+        """The placement as a transform, (4, 4)."""
+        from ..mechanisms.serial import _placement
+        return _placement(self)

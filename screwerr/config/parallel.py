@@ -15,24 +15,13 @@ from pydantic import PrivateAttr, model_validator
 
 from .. import lie
 from ..mechanisms import parallel as pm
-from ._fields import (Angle, Length, Model, NumOrStr, Problem, Text, Vec3, Vec3Angle,
-                      Vec3Length, fail, names_short, quantity)
-
-PARALLEL_KINDS = ("delta", "gough-stewart", "rupu", "spherical2", "parallel")
-
-
-class _Placement(Model):
-    xyz: Vec3Length = (0.0, 0.0, 0.0)
-    rpy: Vec3Angle = (0.0, 0.0, 0.0)
-
-    def matrix(self) -> np.ndarray:
-        return lie.xyz_rpy_transform(np.asarray(self.xyz, float), np.asarray(self.rpy, float))
-
+from ._fields import (Angle, Length, Model, NumOrStr, Placement, Problem, Text, Vec3,
+                      Vec3Length, fail, quantity)
 
 class _ParallelBase(Model):
     """Common to the parallel kinds: ``tool`` (the tool frame in the platform frame)."""
 
-    tool: Optional[_Placement] = None
+    tool: Optional[Placement] = None
 
     _built: Any = PrivateAttr(default=None)
     is_parallel: ClassVar[bool] = True
@@ -104,7 +93,7 @@ class GoughStewartMechanism(_ParallelBase):
     platform_radius: Optional[Length] = None
     base_spacing: Angle = 0.2617993877991494
     platform_spacing: Angle = 0.2617993877991494
-    home: Optional[_Placement] = None
+    home: Optional[Placement] = None
 
     @model_validator(mode="after")
     def _anchors(self):
@@ -241,14 +230,9 @@ class GenericParallelMechanism(_ParallelBase):
 
     kind: Literal["parallel"]
     limbs: list[Limb]
-    home: _Placement = _Placement()
+    home: Placement = Placement()
     spherical: bool = False
     centre: Vec3Length = (0.0, 0.0, 0.0)
-
-    @model_validator(mode="before")
-    @classmethod
-    def _names(cls, data: Any) -> Any:
-        return data
 
     def _build(self):
         if len(self.limbs) < 2:
@@ -283,6 +267,3 @@ class GenericParallelMechanism(_ParallelBase):
                  "limbs")
         return mech
 
-
-def describe_kinds() -> str:
-    return names_short(list(PARALLEL_KINDS))

@@ -31,10 +31,11 @@ from ..distributions import Dist
 from ..errors import ScrewerrError
 from ..units import ANGLE_UNITS, LENGTH_UNITS, describe
 from ._fields import (CONTEXT, Angle, Context, Frequency, Length, NonNegInt, NonNegLength,
-                      NumOrStr, PosInt, PositiveTime, Problem, Screw, Text, Vec3, Vec3Angle,
+                      NumOrStr, PosInt, PositiveTime, Problem, Screw, Text, Vec3,
                       Vec3Length, _plain, band, context, fail, names_short,
                       quantity, raise_problem, text, unknown, unknown_key_message)
 from ._fields import Model as _Model
+from ._fields import Placement
 from .parallel import (DeltaMechanism, GenericParallelMechanism, GoughStewartMechanism,
                        RupuMechanism, Spherical2Mechanism)
 from .platform import CartesianGrid, CartesianPath
@@ -110,14 +111,6 @@ class Units(_Model):
 
 assert tuple(Units.model_fields["length"].annotation.__args__) == tuple(LENGTH_UNITS)
 assert tuple(Units.model_fields["angle"].annotation.__args__) == tuple(ANGLE_UNITS)
-
-
-class Placement(_Model):
-    """A rigid placement: translation ``xyz`` (mm) and roll-pitch-yaw ``rpy`` (rad) about
-    the fixed x, y, z axes, ``R = Rz(yaw) Ry(pitch) Rx(roll)``."""
-
-    xyz: Vec3Length = (0.0, 0.0, 0.0)
-    rpy: Vec3Angle = (0.0, 0.0, 0.0)
 
 
 # -- mechanism ------------------------------------------------------------------------------
