@@ -82,6 +82,32 @@ def _expm1_rot(x, y, z, M):
     M[2, 1] = a * x + b * y * z
 
 
+@nb.njit(cache=True, nogil=True, inline="always")
+def _limb_terms(s, p, k, dt0, dR0, R0n, t1n, dt1, du, dd, c, dc, cth, sth, qP, Q0,
+                a0, dwc, dl, col):
+    """The closure terms of limb k at sample s, pose p, into rows 3k..3k+2 of column
+    ``col``: ``a0 = Q0 c``, ``dwc = Q0 dc - db`` (db the proximal centre's deviation,
+    ``b = t0 + R0 Rz(theta) t1`` less its nominal) and ``dl = du + q dd``."""
+    ct = cth[p, k]
+    st = sth[p, k]
+    # Rz(theta) t1 and Rz(theta) dt1
+    r0 = ct * t1n[k, 0] - st * t1n[k, 1]
+    r1 = st * t1n[k, 0] + ct * t1n[k, 1]
+    r2 = t1n[k, 2]
+    e0 = ct * dt1[s, k, 0] - st * dt1[s, k, 1]
+    e1 = st * dt1[s, k, 0] + ct * dt1[s, k, 1]
+    e2 = dt1[s, k, 2]
+    for i in range(3):
+        db = (dt0[s, k, i] + dR0[s, k, i, 0] * (r0 + e0)
+              + dR0[s, k, i, 1] * (r1 + e1) + dR0[s, k, i, 2] * (r2 + e2)
+              + R0n[k, i, 0] * e0 + R0n[k, i, 1] * e1 + R0n[k, i, 2] * e2)
+        a0[3 * k + i, col] = (Q0[p, i, 0] * c[s, k, 0] + Q0[p, i, 1] * c[s, k, 1]
+                              + Q0[p, i, 2] * c[s, k, 2])
+        dwc[3 * k + i, col] = (Q0[p, i, 0] * dc[s, k, 0] + Q0[p, i, 1] * dc[s, k, 1]
+                               + Q0[p, i, 2] * dc[s, k, 2]) - db
+        dl[3 * k + i, col] = du[s, k, i] + qP[p, k] * dd[s, k, i]
+
+
 @nb.njit(cache=True, nogil=True, fastmath={"contract"})
 def distance_fk(dt0, dR0, R0n, t1n, dt1, du, dd, c, dc, cth, sth, qP, w0, l0, invL0,
                 Q0, Qt, tol, lc, max_iter, out, conv, iters, mask):
@@ -100,9 +126,9 @@ def distance_fk(dt0, dR0, R0n, t1n, dt1, du, dd, c, dc, cth, sth, qP, w0, l0, in
     S = dt0.shape[0]
     K = dt0.shape[1]
     P = cth.shape[0]
-    a0 = np.empty((K, 3))
-    dwc = np.empty((K, 3))
-    dl = np.empty((K, 3))
+    a0 = np.empty((K * 3, 1))
+    dwc = np.empty((K * 3, 1))
+    dl = np.empty((K * 3, 1))
     A = np.empty((K, 6))
     f = np.empty(K)
     Em = np.zeros((3, 3))
@@ -113,25 +139,8 @@ def distance_fk(dt0, dR0, R0n, t1n, dt1, du, dd, c, dc, cth, sth, qP, w0, l0, in
         for s in range(S):
             # -- constants of this sample-pose
             for k in range(K):
-                ct = cth[p, k]
-                st = sth[p, k]
-                # Rz(theta) t1 and Rz(theta) dt1
-                r0 = ct * t1n[k, 0] - st * t1n[k, 1]
-                r1 = st * t1n[k, 0] + ct * t1n[k, 1]
-                r2 = t1n[k, 2]
-                e0 = ct * dt1[s, k, 0] - st * dt1[s, k, 1]
-                e1 = st * dt1[s, k, 0] + ct * dt1[s, k, 1]
-                e2 = dt1[s, k, 2]
-                for i in range(3):
-                    db = (dt0[s, k, i] + dR0[s, k, i, 0] * (r0 + e0)
-                          + dR0[s, k, i, 1] * (r1 + e1) + dR0[s, k, i, 2] * (r2 + e2)
-                          + R0n[k, i, 0] * e0 + R0n[k, i, 1] * e1 + R0n[k, i, 2] * e2)
-                    a0[k, i] = (Q0[p, i, 0] * c[s, k, 0] + Q0[p, i, 1] * c[s, k, 1]
-                                + Q0[p, i, 2] * c[s, k, 2])
-                    qdc = (Q0[p, i, 0] * dc[s, k, 0] + Q0[p, i, 1] * dc[s, k, 1]
-                           + Q0[p, i, 2] * dc[s, k, 2])
-                    dwc[k, i] = qdc - db
-                    dl[k, i] = du[s, k, i] + qP[p, k] * dd[s, k, i]
+                _limb_terms(s, p, k, dt0, dR0, R0n, t1n, dt1, du, dd, c, dc, cth, sth, qP,
+                            Q0, a0, dwc, dl, 0)
             for i in range(3):
                 for j in range(3):
                     Em[i, j] = 0.0
@@ -145,30 +154,35 @@ def distance_fk(dt0, dR0, R0n, t1n, dt1, du, dd, c, dc, cth, sth, qP, w0, l0, in
                 it += 1
                 for k in range(K):
                     # a = E Q0 c, dw = dp + (E - I) Q0 c + Q0 dc - db
-                    m0 = Em[0, 0] * a0[k, 0] + Em[0, 1] * a0[k, 1] + Em[0, 2] * a0[k, 2]
-                    m1 = Em[1, 0] * a0[k, 0] + Em[1, 1] * a0[k, 1] + Em[1, 2] * a0[k, 2]
-                    m2 = Em[2, 0] * a0[k, 0] + Em[2, 1] * a0[k, 1] + Em[2, 2] * a0[k, 2]
-                    dw0 = dp0 + m0 + dwc[k, 0]
-                    dw1 = dp1 + m1 + dwc[k, 1]
-                    dw2 = dp2 + m2 + dwc[k, 2]
+                    j = 3 * k
+                    c0 = a0[j, 0]
+                    c1 = a0[j + 1, 0]
+                    c2 = a0[j + 2, 0]
+                    m0 = Em[0, 0] * c0 + Em[0, 1] * c1 + Em[0, 2] * c2
+                    m1 = Em[1, 0] * c0 + Em[1, 1] * c1 + Em[1, 2] * c2
+                    m2 = Em[2, 0] * c0 + Em[2, 1] * c1 + Em[2, 2] * c2
+                    dw0 = dp0 + m0 + dwc[j, 0]
+                    dw1 = dp1 + m1 + dwc[j + 1, 0]
+                    dw2 = dp2 + m2 + dwc[j + 2, 0]
                     g0 = w0[p, k, 0]
                     g1 = w0[p, k, 1]
                     g2 = w0[p, k, 2]
                     h0 = l0[p, k, 0]
                     h1 = l0[p, k, 1]
                     h2 = l0[p, k, 2]
+                    n0 = dl[j, 0]
+                    n1 = dl[j + 1, 0]
+                    n2 = dl[j + 2, 0]
                     il = invL0[p, k]
                     f[k] = 0.5 * il * (dw0 * (2.0 * g0 + dw0) + dw1 * (2.0 * g1 + dw1)
-                                       + dw2 * (2.0 * g2 + dw2)
-                                       - dl[k, 0] * (2.0 * h0 + dl[k, 0])
-                                       - dl[k, 1] * (2.0 * h1 + dl[k, 1])
-                                       - dl[k, 2] * (2.0 * h2 + dl[k, 2]))
+                                       + dw2 * (2.0 * g2 + dw2) - n0 * (2.0 * h0 + n0)
+                                       - n1 * (2.0 * h1 + n1) - n2 * (2.0 * h2 + n2))
                     ww0 = g0 + dw0
                     ww1 = g1 + dw1
                     ww2 = g2 + dw2
-                    b0 = a0[k, 0] + m0
-                    b1 = a0[k, 1] + m1
-                    b2 = a0[k, 2] + m2
+                    b0 = c0 + m0
+                    b1 = c1 + m1
+                    b2 = c2 + m2
                     A[k, 0] = il * (b1 * ww2 - b2 * ww1)
                     A[k, 1] = il * (b2 * ww0 - b0 * ww2)
                     A[k, 2] = il * (b0 * ww1 - b1 * ww0)
@@ -277,24 +291,9 @@ def distance_fk_chord(dt0, dR0, R0n, t1n, dt1, du, dd, c, dc, cth, sth, qP, w0, 
     fk = np.empty((6, S))
     for p in range(P):
         for k in range(K):
-            ct = cth[p, k]
-            st = sth[p, k]
-            r0 = ct * t1n[k, 0] - st * t1n[k, 1]
-            r1 = st * t1n[k, 0] + ct * t1n[k, 1]
-            r2 = t1n[k, 2]
             for s in range(S):
-                e0 = ct * dt1[s, k, 0] - st * dt1[s, k, 1]
-                e1 = st * dt1[s, k, 0] + ct * dt1[s, k, 1]
-                e2 = dt1[s, k, 2]
-                for i in range(3):
-                    db = (dt0[s, k, i] + dR0[s, k, i, 0] * (r0 + e0)
-                          + dR0[s, k, i, 1] * (r1 + e1) + dR0[s, k, i, 2] * (r2 + e2)
-                          + R0n[k, i, 0] * e0 + R0n[k, i, 1] * e1 + R0n[k, i, 2] * e2)
-                    a0[3 * k + i, s] = (Q0[p, i, 0] * c[s, k, 0] + Q0[p, i, 1] * c[s, k, 1]
-                                        + Q0[p, i, 2] * c[s, k, 2])
-                    dwc[3 * k + i, s] = (Q0[p, i, 0] * dc[s, k, 0] + Q0[p, i, 1] * dc[s, k, 1]
-                                         + Q0[p, i, 2] * dc[s, k, 2]) - db
-                    dl[3 * k + i, s] = du[s, k, i] + qP[p, k] * dd[s, k, i]
+                _limb_terms(s, p, k, dt0, dR0, R0n, t1n, dt1, du, dd, c, dc, cth, sth, qP,
+                            Q0, a0, dwc, dl, s)
         for s in range(S):
             for j in range(9):
                 Em[j, s] = 0.0
