@@ -757,27 +757,22 @@ class ActuationTolerance(_JointEntry):
         if self._selector != "actuators":
             names = [a for g in self._joint_list for a in groups[g]]
             self._joint_list = [a for a in pm.actuators if a in names]
-        out = {}
-        for name in self._joint_list:
-            kind = "angle" if pm.actuator_types[pm.actuators.index(name)] == "R" else "length"
-            try:
-                out[name] = resolve_tolerance_value(self.value, kind, self.distribution)
-            except Problem as p:
-                what = "revolute" if kind == "angle" else "prismatic"
-                raise Problem(f"for {what} actuator '{name}': {p.message}", "value",
-                              *p.sub) from None
-        self._values = out
+        types = dict(zip(pm.actuators, pm.actuator_types))
+        self._resolve_values(types, "actuator")
 
     def _check_mechanism(self, mech: SerialMechanism) -> None:
-        types = mech.joint_types
+        self._resolve_values(mech.joint_types, "joint")
+
+    def _resolve_values(self, types: dict[str, str], what: str) -> None:
+        """``value`` per selected name: an angle for R (types[name]), a length for P."""
         out = {}
         for name in self._joint_list:
             kind = "angle" if types[name] == "R" else "length"
             try:
                 out[name] = resolve_tolerance_value(self.value, kind, self.distribution)
             except Problem as p:
-                what = "revolute" if kind == "angle" else "prismatic"
-                raise Problem(f"for {what} joint '{name}': {p.message}", "value",
+                jt = "revolute" if kind == "angle" else "prismatic"
+                raise Problem(f"for {jt} {what} '{name}': {p.message}", "value",
                               *p.sub) from None
         self._values = out
 
