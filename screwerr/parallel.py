@@ -296,7 +296,6 @@ class ParallelPropagator(Propagator):
         self.solver = solver
         self.method = method          # distance kernel: "chord" (then Newton) | "newton"
         self._local = threading.local()
-        self._J = None
         self._ift = None
         self._check_singular()
         if solver == "distance":
@@ -398,13 +397,6 @@ class ParallelPropagator(Propagator):
                                f"{_describe_pose(self.X, p, self.mech.tool)} is {what} "
                                f"(smallest/largest singular value {ratio[p]:.2g}), {meaning}; "
                                f"choose poses away from it")
-
-    @property
-    def jacobian(self) -> np.ndarray:
-        """Error Jacobian (P, 6, m): rows dx, dy, dz (mm), rx, ry, rz (rad)."""
-        if self._J is None:
-            self._J = self._error_jacobian()
-        return self._J
 
     def _error_jacobian(self) -> np.ndarray:
         P, mech = self.n_poses, self.mech

@@ -34,8 +34,8 @@ class _Insert:
 
 class Propagator:
     """What the serial and the parallel propagators share: per-thread work arrays and
-    the first-order model, one GEMM through ``jacobian`` (P, 6, m), which the subclass
-    provides with ``m``, ``n_poses`` and a ``threading.local`` ``_local``."""
+    the first-order model, one GEMM through ``jacobian`` (P, 6, m); the subclass provides
+    ``_error_jacobian()``, ``m``, ``n_poses`` and a ``threading.local`` ``_local``."""
 
     def _scratch(self, name: str, shape: tuple[int, ...]) -> np.ndarray:
         """A per-thread work array, reused from block to block.
@@ -48,6 +48,14 @@ class Propagator:
             buf = np.empty(shape)
             setattr(self._local, name, buf)
         return buf
+
+    @property
+    def jacobian(self) -> np.ndarray:
+        """Error Jacobian (P, 6, m): rows dx, dy, dz (mm), rx, ry, rz (rad), from the
+        subclass's ``_error_jacobian`` (built once)."""
+        if getattr(self, "_J", None) is None:
+            self._J = self._error_jacobian()
+        return self._J
 
     @property
     def jacobian_matrix(self) -> np.ndarray:
@@ -95,7 +103,6 @@ class SerialPropagator(Propagator):
                       np.ascontiguousarray(np.sin(self.q).T),
                       np.ascontiguousarray(self.q.T))
         self.jtype = np.array([0 if t == "R" else 1 for t in chain.joint_types], np.int8)
-        self._J = None
         self._local = threading.local()
 
     @property
@@ -128,13 +135,6 @@ class SerialPropagator(Propagator):
         return error_columns(T, self.nominal)
 
     # -- first order ----------------------------------------------------------------------
-    @property
-    def jacobian(self) -> np.ndarray:
-        """Error Jacobian (P, 6, m): rows dx, dy, dz (mm), rx, ry, rz (rad)."""
-        if self._J is None:
-            self._J = self._error_jacobian()
-        return self._J
-
     def _error_jacobian(self) -> np.ndarray:
         P = self.n_poses
         J = np.zeros((P, 6, self.m))
