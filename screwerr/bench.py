@@ -92,22 +92,22 @@ def _plan(tmp: Path, samples: int, model: str, config: str = CONFIG):
 
 def _pipeline(plan, workers: int, with_stats: bool = True) -> float:
     """Sampling + propagation (+ per-pose statistics), no files; returns seconds."""
-    from .stats import ShardedPoseStats
-    from .study import iterate_blocks
-
     from threadpoolctl import threadpool_limits
 
-    stats = ShardedPoseStats(plan.propagator.n_poses, plan.columns,
-                             n_samples_total=plan.samples, shards=workers)
+    from .stats import PoseStats
+    from .study import iterate_blocks
+
+    stats = PoseStats(plan.propagator.n_poses, plan.columns, n_samples_total=plan.samples)
     with threadpool_limits(1):
         t0 = time.perf_counter()
-        def feed(b, _s, _e, _x, vals):
-            if with_stats:
-                stats.feed(b, vals)
 
-        for _ in iterate_blocks(plan, workers, feed):
-            pass
-        stats.result()
+        if with_stats:
+            for summary, _ in iterate_blocks(plan, workers, lambda *a: None, stats=stats):
+                stats.fold(summary)
+            stats.result()
+        else:
+            for _ in iterate_blocks(plan, workers, lambda *a: None):
+                pass
         dt = time.perf_counter() - t0
     return dt
 

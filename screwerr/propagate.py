@@ -32,6 +32,34 @@ class _Insert:
     xis: np.ndarray     # (len(cols), 6) unit screws
 
 
+_FACTOR_LOCK = threading.Lock()
+_RANK_GAIN = 0.85       # use the factors when r <= 0.85 m
+_PARALLEL = 16          # rows parallel to 16 eps (relative) are one row to first order
+
+
+def _merged(J: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
+    """Factors ``A`` (m, r), ``B`` (r, n) of ``J`` (m, n) with each row of ``J`` a multiple of
+    one of the ``r`` rows of ``B``, to rounding (:attr:`Propagator.jacobian_factors`)."""
+    m = J.shape[0]
+    eps = np.finfo(np.float64).eps
+    norms = np.linalg.norm(J, axis=1)
+    reps: list[int] = []
+    A = np.zeros((m, m))
+    for j in range(m):
+        for g, i in enumerate(reps):
+            a = J[i] @ J[j] / (norms[i] * norms[i]) if norms[i] else 0.0
+            if np.linalg.norm(J[j] - a * J[i]) <= _PARALLEL * eps * norms[j]:
+                A[j, g] = a
+                break
+        else:
+            A[j, len(reps)] = 1.0
+            reps.append(j)
+    r = len(reps)
+    if r > _RANK_GAIN * m:
+        return None
+    return np.ascontiguousarray(A[:, :r]), np.ascontiguousarray(J[reps])
+
+
 class Propagator:
     """What the serial and the parallel propagators share: per-thread work arrays and
     the first-order model, one GEMM through ``jacobian`` (P, 6, m); the subclass provides
@@ -65,17 +93,40 @@ class Propagator:
                 np.transpose(self.jacobian, (2, 0, 1)).reshape(self.m, -1))
         return self._Jm
 
+    @property
+    def jacobian_factors(self) -> tuple[np.ndarray, np.ndarray] | None:
+        """``(A, B)``, ``A`` (m, r) and ``B`` (r, P * 6) with ``A @ B`` equal to
+        :attr:`jacobian_matrix` to rounding, where ``r`` is well below ``m``; else None.
+
+        Virtual screws often act alike to first order: an encoder error and a D–H theta
+        error turn the same axis, a pin clearance and a D–H offset shift along the same
+        line. Rows of the Jacobian that are multiples of an earlier row to 16 eps
+        (relative) are merged: ``B`` holds the distinct rows and ``A`` the multiples, so
+        ``delta @ A`` sums the screws that act alike before the one large product.
+        """
+        if not hasattr(self, "_factors"):
+            with _FACTOR_LOCK:
+                if not hasattr(self, "_factors"):
+                    self._factors = _merged(self.jacobian_matrix)
+        return self._factors
+
     def linear(self, delta: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
-        """First-order errors, delta (S, m) -> (S, P, 8): one GEMM into a work array
-        (S, P * 6), then the norms."""
+        """First-order errors, delta (S, m) -> (S, P, 8): one GEMM (two through the
+        low-rank factors, where they exist) into a work array (S, P * 6), then the norms."""
         S, P = delta.shape[0], self.n_poses
         if out is None:
             out = np.empty((S, P, kernels.N_OUT))
         G = self._scratch("G", (S, P * 6))
-        if self.m:
+        factors = self.jacobian_factors if self.m else None
+        if not self.m:
+            G[:] = 0.0
+        elif factors is None:
             np.matmul(delta, self.jacobian_matrix, out=G)
         else:
-            G[:] = 0.0
+            A, B = factors
+            T = self._scratch("T", (S, A.shape[1]))
+            np.matmul(delta, A, out=T)
+            np.matmul(T, B, out=G)
         kernels.linear_finish(G.reshape(S, P, 6), out)
         return out
 

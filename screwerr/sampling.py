@@ -79,21 +79,24 @@ def sample_params(dists: list[Dist], u: np.ndarray) -> np.ndarray:
 _FIXED, _NORMAL, _UNIFORM, _TRIANGULAR, _TRUNCNORMAL = range(5)
 
 
-@nb.njit(cache=True, nogil=True, inline="always")
-def _ndtri(p):
-    """Standard normal quantile, Wichura's AS 241 (PPND16), about 1e-16 relative."""
-    q = p - 0.5
-    if abs(q) <= 0.425:
-        r = 0.180625 - q * q
-        num = (((((((2.5090809287301226727e3 * r + 3.3430575583588128105e4) * r
-                    + 6.7265770927008700853e4) * r + 4.5921953931549871457e4) * r
-                  + 1.3731693765509461125e4) * r + 1.9715909503065514427e3) * r
-                + 1.3314166789178437745e2) * r + 3.3871328727963666080e0)
-        den = (((((((5.2264952788528545610e3 * r + 2.8729085735721942674e4) * r
-                    + 3.9307895800092710610e4) * r + 2.1213794301586595867e4) * r
-                  + 5.3941960214247511077e3) * r + 6.8718700749205790830e2) * r
-                + 4.2313330701600911252e1) * r + 1.0)
-        return q * num / den
+@nb.njit(cache=True, nogil=True, inline="always", error_model="numpy")
+def _ndtri_central(q):
+    """Wichura's AS 241 (PPND16) for ``|q| <= 0.425``, ``q = p - 0.5``."""
+    r = 0.180625 - q * q
+    num = (((((((2.5090809287301226727e3 * r + 3.3430575583588128105e4) * r
+                + 6.7265770927008700853e4) * r + 4.5921953931549871457e4) * r
+              + 1.3731693765509461125e4) * r + 1.9715909503065514427e3) * r
+            + 1.3314166789178437745e2) * r + 3.3871328727963666080e0)
+    den = (((((((5.2264952788528545610e3 * r + 2.8729085735721942674e4) * r
+                + 3.9307895800092710610e4) * r + 2.1213794301586595867e4) * r
+              + 5.3941960214247511077e3) * r + 6.8718700749205790830e2) * r
+            + 4.2313330701600911252e1) * r + 1.0)
+    return q * num / den
+
+
+@nb.njit(cache=True, nogil=True, inline="always", error_model="numpy")
+def _ndtri_tail(p, q):
+    """Wichura's AS 241 (PPND16) for ``|q| > 0.425``."""
     r = p if q < 0.0 else 1.0 - p
     r = math.sqrt(-math.log(r))
     if r <= 5.0:
@@ -120,32 +123,69 @@ def _ndtri(p):
     return -z if q < 0.0 else z
 
 
-@nb.njit(cache=True, nogil=True)
+@nb.njit(cache=True, nogil=True, inline="always", error_model="numpy")
+def _ndtri(p):
+    """Standard normal quantile, Wichura's AS 241 (PPND16), about 1e-16 relative."""
+    q = p - 0.5
+    if abs(q) <= 0.425:
+        return _ndtri_central(q)
+    return _ndtri_tail(p, q)
+
+
+@nb.njit(cache=True, nogil=True, error_model="numpy")
+def _ndtri_into(p, z, idx):
+    """``z[i] = _ndtri(p[i])``: the central branch for all in one vectorised pass (the
+    tails computed with ``q = 0``), then the tails (about 15 %) one by one."""
+    n = p.shape[0]
+    for i in range(n):
+        q = p[i] - 0.5
+        z[i] = _ndtri_central(q if abs(q) <= 0.425 else 0.0)
+    m = 0
+    for i in range(n):
+        idx[m] = i
+        m += abs(p[i] - 0.5) > 0.425
+    for k in range(m):
+        i = idx[k]
+        z[i] = _ndtri_tail(p[i], p[i] - 0.5)
+
+
+@nb.njit(cache=True, nogil=True, error_model="numpy")
 def _ppf_table(u, kinds, prm, out):
     """out[:, j] = F_j^-1(u[:, j]) for every parameter j (see ParamTable)."""
     n, d = u.shape
+    col = np.empty(n)
+    z = np.empty(n)
+    idx = np.empty(n, np.int64)
     for j in range(d):
         k = kinds[j]
         a = prm[j, 0]; b = prm[j, 1]; c = prm[j, 2]; e = prm[j, 3]
         lo = prm[j, 4]; hi = prm[j, 5]
-        for i in range(n):
-            x = u[i, j]
-            if k == _FIXED:
-                v = a
-            elif k == _NORMAL:
-                v = a + b * _ndtri(x)
-            elif k == _UNIFORM:
-                v = lo + (hi - lo) * x
-            elif k == _TRIANGULAR:
-                h = 0.5 * (hi - lo)
-                if x < 0.5:
-                    v = a - h + h * math.sqrt(2.0 * x)
+        if k == _NORMAL:
+            for i in range(n):
+                col[i] = u[i, j]
+            _ndtri_into(col, z, idx)
+            for i in range(n):
+                out[i, j] = a + b * z[i]
+        elif k == _TRUNCNORMAL:
+            for i in range(n):
+                col[i] = c + u[i, j] * (e - c)
+            _ndtri_into(col, z, idx)
+            for i in range(n):
+                out[i, j] = min(max(a + b * z[i], lo), hi)
+        else:
+            for i in range(n):
+                x = u[i, j]
+                if k == _FIXED:
+                    v = a
+                elif k == _UNIFORM:
+                    v = lo + (hi - lo) * x
                 else:
-                    v = a + h - h * math.sqrt(2.0 * (1.0 - x))
-            else:
-                v = a + b * _ndtri(c + x * (e - c))
-                v = min(max(v, lo), hi)
-            out[i, j] = v
+                    h = 0.5 * (hi - lo)
+                    if x < 0.5:
+                        v = a - h + h * math.sqrt(2.0 * x)
+                    else:
+                        v = a + h - h * math.sqrt(2.0 * (1.0 - x))
+                out[i, j] = v
 
 
 class ParamTable:

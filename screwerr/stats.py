@@ -1,12 +1,21 @@
-"""Streaming per-pose statistics of the error values.
+"""Streaming per-pose statistics of the error values, fed from any number of threads.
 
 The engine hands over the error values in blocks ``block[sample, pose, column]`` (float64,
-``(n_block_samples, n_poses, n_columns)``, samples before poses), always in the same block
-order and with a block size fixed by the engine (only the last block may be shorter).
-:class:`PoseStats` folds each block into per-pose, per-column statistics without keeping
-the samples (except in exact mode, below) and :meth:`PoseStats.result` returns, for every
-column ``c``, the arrays ``c_mean``, ``c_std`` (``ddof=1``), ``c_min``, ``c_max``,
-``c_p50``, ``c_p95``, ``c_p99`` of shape ``(n_poses,)`` and ``count``.
+``(n_block_samples, n_poses, n_columns)``, samples before poses) with a block size fixed
+by the engine (only the last block may be shorter). Each block goes through two steps:
+
+- :meth:`PoseStats.scan` (any thread, blocks in any order, concurrently): the block's
+  own moments, min and max (a :class:`BlockSummary`, no samples kept) and, in histogram
+  mode, its values counted into histograms of the calling thread;
+- :meth:`PoseStats.fold` (one thread, strictly in block order): the block summary added
+  to the running moments, min and max.
+
+:meth:`PoseStats.update` does both, for single-threaded use. :meth:`PoseStats.result`
+returns, for every column ``c``, the arrays ``c_mean``, ``c_std`` (``ddof=1``), ``c_min``,
+``c_max``, ``c_p50``, ``c_p95``, ``c_p99`` of shape ``(n_poses,)`` and ``count``. Every
+number depends only on the blocks and their order, never on which thread scanned which
+block: the moments are folded in block order, and the histograms of the threads are
+integer counts on one lattice, merged exactly.
 
 Validity
     A sample-pose is *valid* when the optional ``valid[sample, pose]`` mask says so **and**
@@ -15,40 +24,53 @@ Validity
     has NaN for every statistic; ``std`` is NaN for ``count < 2``.
 
 Moments
-    Per pose and column the values are shifted by a constant ``K`` (the mean of that pose's
-    first block with valid values) and the block sums ``sum(x - K)`` and ``sum((x - K)**2)``
-    are accumulated with a compensated (TwoSum) addition across blocks; inside a block they
-    are summed in runs of 128 samples. ``mean = K + S1/n`` and ``M2 = S2 - S1**2/n`` are
-    then free of cancellation even for values of ~1e-6 whose mean is many standard
-    deviations away from zero (``K`` lies within a few ``std/sqrt(block)`` of the mean).
+    Per block, pose and column the values are shifted by the block's own constant ``k``
+    (the mean of the valid values in the first run of ``_RUN`` samples of the block that
+    has any at that pose) and ``sum(x - k)`` and ``sum((x - k)**2)`` are summed in sample
+    order in runs of ``_RUN`` samples, the run partials added in order. The fold carries
+    them to the running shift ``K`` (the mean of the pose's first block with valid values):
+    with ``d = k - K``, ``sum(x - K) = s1 + n d`` and ``sum((x - K)**2) = s2 + 2 d s1 + n d**2``,
+    accumulated across blocks with a compensated (TwoSum) addition. ``mean = K + S1/n`` and
+    ``M2 = S2 - S1**2/n`` are then free of cancellation even for values of ~1e-6 whose mean
+    is many standard deviations away from zero (``k`` and ``K`` lie within a few
+    ``std/sqrt(_RUN)`` of the mean).
 
 Quantiles (``p50``, ``p95``, ``p99``)
-    *Exact mode*, when ``n_samples_total * n_poses <= exact_limit``: all values are kept and
-    the quantiles are exactly those of ``np.quantile(values, q, method="linear")`` on the
-    valid values of each pose.
+    *Exact mode*, when ``n_samples_total * n_poses <= exact_limit``: all values are kept (at
+    their sample rows) and the quantiles are exactly those of
+    ``np.quantile(values, q, method="linear")`` on the valid values of each pose.
 
-    *Histogram mode*, otherwise: one histogram of ``n_bins`` equal bins per (pose, column).
-    Its range is set from the pose's first block with valid values (the block's range,
-    widened by 5 % on each side, rounded out to a power-of-two bin width) and, when a later
-    value falls outside, doubled, as often as needed, towards the side of that value; a
-    doubling merges neighbouring bin pairs, so the grid stays nested and no count is ever
-    redistributed. The memory is ``n_poses * n_columns * n_bins`` counters, whatever the
-    number of samples. (Each block is read once, for the sums, min, max and bin indexes
-    together, and its bin indexes are then counted pose by pose.) A quantile is estimated
-    like numpy's linear method: the two order statistics around the virtual index
+    *Histogram mode*, otherwise: values are counted on the lattice of bins
+    ``[k 2**e, (k + 1) 2**e)``, ``k`` an integer *key* ``floor(x 2**-e)``. A histogram is a
+    window of ``n_bins`` consecutive keys at one exponent ``e``; halving the resolution
+    (``e + 1``) adds pairs of bins, exactly, since ``floor(floor(y) / 2) == floor(y / 2)``.
+    Per (pose, column) the exponent of a range ``[lo, hi]`` is the smallest ``e`` with
+    ``floor(hi 2**-e) - floor(lo 2**-e) <= n_bins - 1`` (and ``e`` at least
+    ``exponent(max |x|) - 40`` and ``-1000``), so the histogram of the final result has
+    the exponent of the pose's full range ``[min, max]``, its window starting at the key
+    of ``min``, whatever the block order. Each thread keeps its own histograms: a window
+    at the exponent of the range that thread has seen, centred on it, moved or coarsened
+    (counts re-keyed) when a block leaves it; they are re-keyed to the final grid and
+    added when a result is asked for. The memory is ``n_poses * n_columns * n_bins``
+    counters per scanning thread (windows of ``2 n_bins`` keys), whatever the number of
+    samples. (Each block is read
+    once for the sums, min, max and bin indexes together, and its bin indexes are then
+    counted pose by pose, one pose's histograms in cache.) A quantile is estimated like
+    numpy's linear method: the two order statistics around the virtual index
     ``(count - 1) * q`` are each placed inside their bin (uniformly spread over the bin's
     count), then linearly interpolated and clipped to the exact ``[min, max]``.
 
     **Error bound**: each estimated order statistic lies in the same bin as the true one,
     so the estimate differs from ``np.quantile`` of the same values by less than one bin
-    width of the final grid (``quantile_error_bound()``), up to rounding at bin edges.
+    width of the final grid (``quantile_error_bound()``), and the final bin width is at
+    most twice ``(max - min) / (n_bins - 1)`` for ranges well above the ``2**-40`` relative
+    floor.
 
 Determinism
-    Same blocks in the same order give bitwise the same result (all kernels are serial,
-    with a fixed summation order). Splitting the same data into blocks of another size
-    changes the moments only by rounding (~1e-16 relative), not the exact-mode quantiles,
-    but it may move the histogram grid (set from the first block); the engine therefore
-    uses a fixed block size, independent of the worker count.
+    Same blocks in the same order give bitwise the same result, whatever the threads
+    (all kernels are serial, with a fixed summation order, and the histograms are exact
+    integer counts). Splitting the same data into blocks of another size changes the
+    moments only by rounding (~1e-16 relative) and the quantiles not at all.
 
 ``min`` and ``max`` are always exact.
 """
@@ -56,8 +78,10 @@ Determinism
 from __future__ import annotations
 
 from collections.abc import Sequence
+import math
 import mmap
-from typing import Any
+import threading
+from typing import Any, NamedTuple
 
 import numpy as np
 from numba import njit, uint64
@@ -66,8 +90,9 @@ STATS = ("mean", "std", "min", "max", "p50", "p95", "p99")
 QUANTILES = {"p50": 0.5, "p95": 0.95, "p99": 0.99}
 
 _RUN = 128          # samples summed into a partial sum before it is added to the block sum
-_PAD = 0.05         # widening of the first block's range on each side, histogram mode
-_MAX_DOUBLINGS = 4200
+RUN = _RUN          # row ranges given to BlockScan.rows start at multiples of this
+_FLOOR = 40         # bin widths of at least 2**-40 of the largest magnitude (keys < 2**41)
+_E_MIN = -1000      # ... and of at least 2**-1000
 
 
 # -- kernels ------------------------------------------------------------------------------
@@ -123,17 +148,71 @@ def _block_sums(block, valid, has_valid, shift, ok, cnt, s1, s2, mn, mx):  # pra
 
 
 @njit(cache=True, nogil=True)
-def _hist_scan(xf, rs, n, P, C, valid, has_valid, shift, lo, w, n_bins, bins, cnt, s1, s2,
-               mn, mx):  # pragma: no cover
-    """:func:`_block_sums` (without ``ok``) fused with the bin indexes, histogram mode.
+def _run_shift(xf, rs, i0, i1, P, C, valid, has_valid, shift, sset):  # pragma: no cover
+    """For the poses without a shift yet (``sset[p]`` false): the mean of the valid values
+    (mask and all columns finite) of samples ``i0 .. i1`` (one run), summed in sample
+    order, if there are any. Block as in :func:`_hist_scan`. Returns the number of poses
+    still without a shift."""
+    tot = np.empty(C)
+    left = 0
+    for p in range(P):
+        if sset[p]:
+            continue
+        k = 0
+        for c in range(C):
+            tot[c] = 0.0
+        for i in range(i0, i1):
+            good = valid[i, p] if has_valid else True
+            r = i * rs + p * C
+            if good:
+                for c in range(C):
+                    x = xf[r + c]
+                    good &= x - x == 0.0
+            if good:
+                k += 1
+                for c in range(C):
+                    tot[c] += xf[r + c]
+        if k:
+            for c in range(C):
+                shift[p, c] = tot[c] / k
+            sset[p] = True
+        else:
+            left += 1
+    return left
+
+
+@njit(cache=True, nogil=True)
+def _local_shift(xf, rs, n, P, C, valid, has_valid, shift, sset):  # pragma: no cover
+    """The block's own shift ``k`` per (pose, column): the mean of the valid values in the
+    first run of ``_RUN`` samples that has any at that pose (:func:`_run_shift`); 0.0 where
+    the block has none."""
+    for p in range(P):
+        sset[p] = False
+        for c in range(C):
+            shift[p, c] = 0.0
+    for i0 in range(0, n, _RUN):
+        if _run_shift(xf, rs, i0, min(n, i0 + _RUN), P, C, valid, has_valid, shift, sset) == 0:
+            break
+
+
+@njit(cache=True, nogil=True)
+def _hist_scan(xf, rs, r0, r1, P, C, valid, has_valid, shift, sset, k0, iwa, n_bins, bins,
+               cnt, s1, s2, mn, mx):  # pragma: no cover
+    """:func:`_block_sums` (without ``ok``) fused with the bin indexes, histogram mode, for
+    the block's rows ``r0 .. r1`` (``r0`` a multiple of ``_RUN``), added to the
+    accumulators ``cnt``, ``s1``, ``s2``, ``mn``, ``mx`` of the rows before (zero, and
+    +-inf for ``mn``/``mx``, before the first rows). The shift of a pose is set
+    (:func:`_run_shift`) from the first run with valid values at that pose; the runs
+    before it add nothing to its sums, whatever the shift.
 
     The block is given as ``xf[i * rs + p * C + c]`` (rows of ``P * C`` contiguous values
     ``rs`` apart, so a pose slice of a bigger block needs no copy). One pass over it in
     memory order, with bitwise the sums, min and max of :func:`_block_sums`: per pose and
     column the valid values are added in sample order into run partials that are added
     to the block sums after each run of ``_RUN`` samples. Plus the bin indexes
-    ``bins[i, p * C + c] = clip(int((x - lo[c, p]) * (1 / w[c, p])), 0, n_bins - 1)`` of
-    the valid values and ``n_bins`` for the invalid ones.
+    ``bins[i, p * C + c] = clip(floor(x * iw[p, c]) - k0[p, c], 0, n_bins - 1)`` of the
+    valid values (the key of ``x`` on the lattice of width ``1 / iw``, less the window's
+    first key) and ``n_bins`` for the invalid ones.
 
     Samples go four at a time: the runs of poses valid at all four go through one
     vectorised loop, the other poses take the four samples one by one. Where many poses
@@ -142,6 +221,7 @@ def _hist_scan(xf, rs, n, P, C, valid, has_valid, shift, lo, w, n_bins, bins, cn
     unchanged, as a partial that starts at ``+0.0`` can never become ``-0.0``.
     """
     N = n_bins
+    top = float(n_bins - 1)
     PC = P * C
     uPC = uint64(PC)
     urs = uint64(rs)
@@ -150,29 +230,28 @@ def _hist_scan(xf, rs, n, P, C, valid, has_valid, shift, lo, w, n_bins, bins, cn
     bf = bins.reshape(-1)
     off = np.empty(PC)
     iw = np.empty(PC)
-    for p in range(P):
-        for c in range(C):
-            off[p * C + c] = lo[c, p]
-            iw[p * C + c] = 1.0 / w[c, p]
+    k0f = k0.reshape(PC)
+    iwf = iwa.reshape(PC)
+    for j in range(PC):
+        off[j] = k0f[j]
+        iw[j] = iwf[j]
     a1 = s1.reshape(PC)
     a2 = s2.reshape(PC)
     bmn = mn.reshape(PC)
     bmx = mx.reshape(PC)
-    for j in range(PC):
-        a1[j] = 0.0
-        a2[j] = 0.0
-        bmn[j] = np.inf
-        bmx[j] = -np.inf
+    left = 0                               # poses without a shift yet
     for p in range(P):
-        cnt[p] = 0
+        left += not sset[p]
     t1 = np.empty(PC)
     t2 = np.empty(PC)
     okq = np.ones((4, P), np.bool_)        # sample-pose valid, for the samples at hand
     okall = np.ones(P, np.bool_)           # ... for all of them
     okj = np.empty(PC, np.bool_)
     k = 0                                  # samples valid at every pose
-    for i0 in range(0, n, _RUN):
-        i1 = min(n, i0 + _RUN)
+    for i0 in range(r0, r1, _RUN):
+        i1 = min(r1, i0 + _RUN)
+        if left:
+            left = _run_shift(xf, rs, i0, i1, P, C, valid, has_valid, shift, sset)
         for j in range(PC):
             t1[j] = 0.0
             t2[j] = 0.0
@@ -235,9 +314,9 @@ def _hist_scan(xf, rs, n, P, C, valid, has_valid, shift, lo, w, n_bins, bins, cn
                             bmn[j] = v
                         if g and v > bmx[j]:
                             bmx[j] = v
-                        b = int((v - off[j]) * iw[j])
-                        b = b if b > 0 else 0
-                        b = b if b < N else N - 1
+                        t = np.floor(v * iw[j]) - off[j]
+                        t = t if t > 0.0 else 0.0
+                        b = int(t if t < top else top)
                         bf[bq + j] = b if g else N
                 i += m
                 continue
@@ -272,9 +351,9 @@ def _hist_scan(xf, rs, n, P, C, valid, has_valid, shift, lo, w, n_bins, bins, cn
                                     bmn[c] = v
                                 if v > bmx[c]:
                                     bmx[c] = v
-                                b = int((v - off[c]) * iw[c])
-                                b = b if b > 0 else 0
-                                bf[bq + uc] = b if b < N else N - 1
+                                t = np.floor(v * iw[c]) - off[c]
+                                t = t if t > 0.0 else 0.0
+                                bf[bq + uc] = int(t if t < top else top)
                         p += 1
                     p0 = p
                     while p < P and okall[p]:
@@ -303,60 +382,24 @@ def _hist_scan(xf, rs, n, P, C, valid, has_valid, shift, lo, w, n_bins, bins, cn
                     bmx[j] = v4 if v4 > u else u
                     o = off[j]
                     f = iw[j]
-                    b = int((v1 - o) * f)
-                    b = b if b > 0 else 0
-                    bf[rb + j] = b if b < N else N - 1
-                    b = int((v2 - o) * f)
-                    b = b if b > 0 else 0
-                    bf[rb2 + j] = b if b < N else N - 1
-                    b = int((v3 - o) * f)
-                    b = b if b > 0 else 0
-                    bf[rb3 + j] = b if b < N else N - 1
-                    b = int((v4 - o) * f)
-                    b = b if b > 0 else 0
-                    bf[rb4 + j] = b if b < N else N - 1
+                    t = np.floor(v1 * f) - o
+                    t = t if t > 0.0 else 0.0
+                    bf[rb + j] = int(t if t < top else top)
+                    t = np.floor(v2 * f) - o
+                    t = t if t > 0.0 else 0.0
+                    bf[rb2 + j] = int(t if t < top else top)
+                    t = np.floor(v3 * f) - o
+                    t = t if t > 0.0 else 0.0
+                    bf[rb3 + j] = int(t if t < top else top)
+                    t = np.floor(v4 * f) - o
+                    t = t if t > 0.0 else 0.0
+                    bf[rb4 + j] = int(t if t < top else top)
             i += 4
         for j in range(PC):
             a1[j] += t1[j]
             a2[j] += t2[j]
     for p in range(P):
         cnt[p] += k
-
-
-@njit(cache=True, nogil=True)
-def _pose_sums(xf, rs, n, P, C, valid, has_valid, shift, poses, s1, s2):  # pragma: no cover
-    """The sums of :func:`_block_sums`, same order, for the listed poses only (block
-    ``xf[i * rs + p * C + c]`` as in :func:`_hist_scan`)."""
-    t1 = np.zeros(C)
-    t2 = np.zeros(C)
-    for p in poses:
-        for c in range(C):
-            s1[p, c] = 0.0
-            s2[p, c] = 0.0
-        for i0 in range(0, n, _RUN):
-            i1 = min(n, i0 + _RUN)
-            for c in range(C):
-                t1[c] = 0.0
-                t2[c] = 0.0
-            for i in range(i0, i1):
-                r = i * rs + p * C
-                good = True
-                if has_valid:
-                    good = valid[i, p]
-                if good:
-                    for c in range(C):
-                        x = xf[r + c]
-                        if not (x - x == 0.0):
-                            good = False
-                if not good:
-                    continue
-                for c in range(C):
-                    d = xf[r + c] - shift[p, c]
-                    t1[c] += d
-                    t2[c] += d * d
-            for c in range(C):
-                s1[p, c] += t1[c]
-                s2[p, c] += t2[c]
 
 
 # The histogram counters are split: count = hi * _UNIT + lo, with lo in a uint16 array (the
@@ -401,89 +444,274 @@ def _count_rows(hf, bf, PC, p, i0, i1, C, S):  # pragma: no cover
 
 
 @njit(cache=True, nogil=True)
-def _merge_pairs(h, down, n_bins):  # pragma: no cover
-    """One doubling of histogram ``h``: bin pairs merged into the upper half (``down``)
-    or the lower half, the other half emptied."""
-    half = n_bins // 2
-    if down:
-        for b in range(half - 1, -1, -1):
-            h[half + b] = h[2 * b] + h[2 * b + 1]
-        for b in range(half):
-            h[b] = 0
-    else:
-        for b in range(half):
-            h[b] = h[2 * b] + h[2 * b + 1]
-        for b in range(half, n_bins):
-            h[b] = 0
+def _level(lo, hi, n_bins):  # pragma: no cover
+    """The lattice exponent of the range ``[lo, hi]`` (module docstring): the smallest
+    ``e >= max(exponent(max(|lo|, |hi|)) - _FLOOR, _E_MIN)`` with
+    ``floor(hi 2**-e) - floor(lo 2**-e) <= n_bins - 1``."""
+    e = _E_MIN
+    m = max(abs(lo), abs(hi))
+    if m > 0.0:
+        e = max(e, math.frexp(m)[1] - _FLOOR)
+    span = 0.5 * hi - 0.5 * lo
+    if span > 0.0:
+        lg = 0                                   # ceil(log2(n_bins))
+        while (1 << lg) < n_bins:
+            lg += 1
+        # hi - lo >= 2**(E - 1) with E = exponent(span): no smaller e can do
+        e = max(e, math.frexp(span)[1] - 1 - lg)
+    while np.floor(hi * math.ldexp(1.0, -e)) - np.floor(lo * math.ldexp(1.0, -e)) > n_bins - 1:
+        e += 1
+    return e
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _rekey(key, de):  # pragma: no cover
+    """The key at exponent ``e + de`` of the bin with key ``key`` at exponent ``e``."""
+    if de == 0:
+        return key
+    if de > 60:
+        return 0.0 if key >= 0.0 else -1.0
+    return np.floor(key * math.ldexp(1.0, -de))
 
 
 @njit(cache=True, nogil=True)
-def _hist_fix_add(xf, rs, bins, cnt, mn, mx, lo, w, redo, n_bins, max_doublings,
-                  hi, low, pending):  # pragma: no cover
-    """Grow the grids that this block's values overflow, then count the block's bins.
+def _hist_fit(xf, rs, bins, cnt, mn, mx, ex, k0, iw, has, wmin, wmax, n_bins, W, hi, low,
+              tmp):  # pragma: no cover
+    """Fit this thread's windows (``W`` keys) to a block with bin indexes ``bins``.
 
-    Per (pose, column) whose block range ``[mn, mx]`` leaves ``[lo, lo + N * w]``: the
-    doublings of the module docstring (merge bin pairs into the half away from the
-    value, ``lo -= N * w`` when growing downwards, ``w *= 2``), as often as needed, and
-    the bin indexes of that column recomputed with the new grid; likewise for the poses
-    flagged in ``redo`` (grid set from this very block). The block is
-    ``xf[i * rs + p * C + c]`` as in :func:`_hist_scan`. Then the bins are counted pose
-    by pose (one pose's histograms stay in cache) into the low counts, normalised first
-    where they could overflow (``pending[p]``: values counted at pose ``p`` since its
-    last normalisation). Returns -1 if a range did not converge in ``max_doublings``
-    doublings (nothing counted then), else 0.
+    Per (pose, column) with valid values in the block (range ``[mn, mx]``): a first window,
+    or, when the block leaves the window, the window of the range seen so far (the
+    range's exponent for ``n_bins`` bins, centred on it: ``W - n_bins`` keys to spare).
+    Then the counts are re-keyed (exact: ``floor(floor(y) / 2**d) == floor(y / 2**d)``)
+    and the block's bin indexes of that column recomputed from its values,
+    ``xf[i * rs + p * C + c]`` as in :func:`_hist_scan`. Bin ``W`` is the dump of the
+    invalid values; ``tmp`` is int64 work space of ``W`` entries.
     """
     n = bins.shape[0]
     P, C = mn.shape
     N = n_bins
+    for p in range(P):
+        if cnt[p] == 0:
+            continue
+        for c in range(C):
+            a, b = mn[p, c], mx[p, c]
+            if has[p, c]:
+                f = iw[p, c]
+                if np.floor(a * f) >= k0[p, c] and np.floor(b * f) <= k0[p, c] + (W - 1):
+                    wmin[p, c] = min(wmin[p, c], a)
+                    wmax[p, c] = max(wmax[p, c], b)
+                    continue
+                a = min(wmin[p, c], a)
+                b = max(wmax[p, c], b)
+            e = _level(a, b, N)
+            f = math.ldexp(1.0, -e)
+            ka, kb = np.floor(a * f), np.floor(b * f)
+            start = ka - np.floor(((W - 1) - (kb - ka)) / 2.0)
+            j = p * C + c
+            if has[p, c]:
+                _hist_norm(hi, low, p, c, W)
+                de = e - ex[p, c]
+                for t in range(W):
+                    tmp[t] = 0
+                h, u = hi[p, c], low[p, c]
+                for t in range(W):
+                    v = int(h[t]) * _UNIT + int(u[t])
+                    if v:
+                        tmp[int(_rekey(k0[p, c] + t, de) - start)] += v
+                for t in range(W):
+                    h[t] = tmp[t] >> 15
+                    u[t] = tmp[t] & (_UNIT - 1)
+                u[W] = 0
+            has[p, c] = True
+            ex[p, c] = e
+            iw[p, c] = f
+            k0[p, c] = start
+            wmin[p, c] = a
+            wmax[p, c] = b
+            for i in range(n):
+                if bins[i, j] != W:
+                    bins[i, j] = int(np.floor(xf[i * rs + j] * f) - start)
+
+
+@njit(cache=True, nogil=True)
+def _hist_count(bins, pcnt, W, hi, low, pending):  # pragma: no cover
+    """Count the bin indexes ``bins`` (rows, P * C) pose by pose (one pose's histograms
+    stay in cache) into the low counts, normalised first where they could overflow
+    (``pending[p]``: values counted at pose ``p`` since its last normalisation;
+    ``pcnt[p]``: the valid values among the rows)."""
+    n = bins.shape[0]
+    P, C = pending.shape[0], hi.shape[1]
     S = low.shape[2]
     PC = P * C
-    for p in range(P):
-        for c in range(C):
-            need = mn[p, c] < lo[c, p] or mx[p, c] > lo[c, p] + N * w[c, p]
-            if not (need or redo[p]):
-                continue
-            for _ in range(max_doublings):
-                wc = w[c, p]
-                down = mn[p, c] < lo[c, p]
-                if not (down or mx[p, c] > lo[c, p] + N * wc):
-                    break
-                _hist_norm(hi, low, p, c, N)        # merged low counts stay < 2**16
-                _merge_pairs(hi[p, c], down, N)
-                _merge_pairs(low[p, c], down, N)
-                if down:
-                    lo[c, p] = lo[c, p] - N * wc
-                w[c, p] = 2.0 * wc
-            else:
-                return -1
-            _hist_norm(hi, low, p, c, N)
-            off = lo[c, p]
-            iw = 1.0 / w[c, p]
-            j = p * C + c
-            for i in range(n):
-                if bins[i, j] != N:
-                    b = int((xf[i * rs + j] - off) * iw)
-                    if b < 0:
-                        b = 0
-                    elif b >= N:
-                        b = N - 1
-                    bins[i, j] = b
     bf = bins.reshape(-1)
     lf = low.reshape(-1)
     for p in range(P):
-        if pending[p] + cnt[p] > _UNIT:
+        if pcnt[p] == 0:
+            continue
+        if pending[p] + pcnt[p] > _UNIT:
             for c in range(C):
-                _hist_norm(hi, low, p, c, N)
+                _hist_norm(hi, low, p, c, W)
             pending[p] = 0
-        if cnt[p] <= _UNIT:
+        if pcnt[p] <= _UNIT:
             _count_rows(lf, bf, PC, p, 0, n, C, S)
-            pending[p] += cnt[p]
-        else:                                       # a block of more than _UNIT samples
+            pending[p] += pcnt[p]
+        else:                                       # more than _UNIT samples pending
             for i0 in range(0, n, _UNIT):
                 _count_rows(lf, bf, PC, p, i0, min(n, i0 + _UNIT), C, S)
                 for c in range(C):
-                    _hist_norm(hi, low, p, c, N)
-    return 0
+                    _hist_norm(hi, low, p, c, W)
+
+
+@njit(cache=True, nogil=True)
+def _final_grid(vmin, vmax, count, n_bins, ef, kf):  # pragma: no cover
+    """The final grid of every (pose, column) with values: exponent ``ef`` of the range
+    ``[vmin, vmax]`` and first key ``kf = floor(vmin 2**-ef)``."""
+    P, C = vmin.shape
+    for p in range(P):
+        for c in range(C):
+            if count[p] == 0:
+                ef[p, c] = 0
+                kf[p, c] = 0.0
+                continue
+            e = _level(vmin[p, c], vmax[p, c], n_bins)
+            ef[p, c] = e
+            kf[p, c] = np.floor(vmin[p, c] * math.ldexp(1.0, -e))
+
+
+@njit(cache=True, nogil=True)
+def _merge_counts(out, ef, kf, count, ex, k0, iw, has, wmin, wmax, hi, low
+                  ):  # pragma: no cover
+    """Add one thread's histograms, re-keyed to the final grid (exponents ``ef``, first
+    keys ``kf``), into ``out`` (C, P, n_bins), for the poses with ``count > 0``. Only the
+    bins of the range the thread has seen can hold counts. Keys are integers below 2**53
+    in magnitude, so the re-keying ``floor(key / 2**de)`` is an arithmetic shift."""
+    C, P, N = out.shape
+    for p in range(P):
+        if count[p] == 0:
+            continue
+        for c in range(C):
+            if not has[p, c]:
+                continue
+            de = min(ef[p, c] - ex[p, c], 63)
+            k0i = int(k0[p, c])
+            kfi = int(kf[p, c])
+            j0 = int(np.floor(wmin[p, c] * iw[p, c])) - k0i
+            j1 = int(np.floor(wmax[p, c] * iw[p, c])) - k0i + 1
+            h, u = hi[p, c], low[p, c]
+            o = out[c, p]
+            if de == 0:                              # the same lattice: an offset
+                off = k0i - kfi
+                oo = o[j0 + off:j1 + off]
+                uu = u[j0:j1]
+                hh = h[j0:j1]
+                for j in range(j1 - j0):
+                    oo[j] += uu[j]
+                for j in range(j1 - j0):
+                    oo[j] += hh[j] * _UNIT
+                continue
+            j = j0                                   # runs of 2**de bins -> one bin
+            if de == 1:                              # pairs (the common case)
+                if (k0i + j) & 1:                    # the second of a pair first
+                    o[((k0i + j) >> 1) - kfi] += int(u[j]) + int(h[j]) * _UNIT
+                    j += 1
+                t0 = ((k0i + j) >> 1) - kfi
+                m = (j1 - j) // 2
+                oo = o[t0:t0 + m]
+                for i in range(m):
+                    oo[i] += (int(u[j + 2 * i]) + int(u[j + 2 * i + 1])
+                              + (int(h[j + 2 * i]) + int(h[j + 2 * i + 1])) * _UNIT)
+                j += 2 * m
+            while j < j1:
+                t = ((k0i + j) >> de) - kfi
+                end = min(j1, ((t + kfi + 1) << de) - k0i)
+                v = 0
+                for i in range(j, end):
+                    v += int(u[i]) + int(h[i]) * _UNIT
+                o[t] += v
+                j = end
+
+
+@njit(cache=True, nogil=True)
+def _order_stats(counts, ks, lo, w, vmin, vmax, n, out):  # pragma: no cover
+    """Histogram estimates of the order statistics ``ks`` (Q, P) (0-based ranks) of each
+    pose from its ``counts`` (P, N): the value of rank ``k`` is placed in its bin ``b``
+    (the first with more than ``k`` values up to it) at ``lo + w (b + (k - before + 0.5) /
+    count_b)``, ``before`` the values below the bin; rank 0 is ``vmin``, rank ``n - 1``
+    ``vmax``. Into ``out`` (Q, P). Ranks in the upper half are found walking down from the
+    top bin (fewer bins to pass for the high quantiles)."""
+    Q, P = ks.shape
+    N = counts.shape[1]
+    for p in range(P):
+        if n[p] == 0:
+            continue
+        total = n[p]                                 # the counts add up to n
+        order = np.argsort(ks[:, p])
+        b = 0
+        before = 0                                   # values in bins < b
+        up = 0
+        for qi in order:                             # lower half, walking up
+            k = ks[qi, p]
+            if 2 * k >= n[p]:
+                break
+            up += 1
+            while b < N - 1 and before + counts[p, b] <= k:
+                before += counts[p, b]
+                b += 1
+            out[qi, p] = _place(counts[p, b], k, before, b, lo[p], w[p], vmin[p], vmax[p],
+                                n[p])
+        b = N - 1
+        before = total - counts[p, N - 1]            # values in bins < b
+        for t in range(Q - 1, up - 1, -1):           # upper half, walking down
+            qi = order[t]
+            k = ks[qi, p]
+            while b > 0 and before > k:
+                b -= 1
+                before -= counts[p, b]
+            out[qi, p] = _place(counts[p, b], k, before, b, lo[p], w[p], vmin[p], vmax[p],
+                                n[p])
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _place(count_b, k, before, b, lo, w, vmin, vmax, n):  # pragma: no cover
+    """The estimate of rank ``k`` in bin ``b`` (see :func:`_order_stats`)."""
+    e = lo + w * (b + (k - before + 0.5) / max(count_b, 1))
+    if k == 0:
+        e = vmin
+    if k == n - 1:
+        e = vmax
+    return e
+
+
+@njit(cache=True, nogil=True)
+def _fold_block(count, K, a1, e1, a2, e2, vmin, vmax, cnt, k, s1, s2, mn, mx
+                ):  # pragma: no cover
+    """Fold one block summary into the running moments (module docstring), min and max."""
+    P, C = k.shape
+    for p in range(P):
+        n = cnt[p]
+        if n == 0:
+            continue
+        first = count[p] == 0
+        count[p] += n
+        nf = float(n)
+        for c in range(C):
+            if first:
+                K[p, c] = k[p, c] + s1[p, c] / nf
+            d = k[p, c] - K[p, c]
+            x1 = s1[p, c] + nf * d
+            x2 = (s2[p, c] + (2.0 * d) * s1[p, c]) + (nf * d) * d
+            t = a1[p, c] + x1
+            z = t - a1[p, c]
+            e1[p, c] += (a1[p, c] - (t - z)) + (x1 - z)
+            a1[p, c] = t
+            t = a2[p, c] + x2
+            z = t - a2[p, c]
+            e2[p, c] += (a2[p, c] - (t - z)) + (x2 - z)
+            a2[p, c] = t
+            if mn[p, c] < vmin[p, c]:
+                vmin[p, c] = mn[p, c]
+            if mx[p, c] > vmax[p, c]:
+                vmax[p, c] = mx[p, c]
 
 
 def _prefaulted(shape: tuple[int, ...], dtype) -> np.ndarray:
@@ -525,30 +753,6 @@ def _rows_view(block: np.ndarray) -> tuple[np.ndarray | None, int]:
     return flat, rs
 
 
-@njit(cache=True, nogil=True)
-def _fold_sums(count, cnt, acc1, comp1, x1, acc2, comp2, x2):  # pragma: no cover
-    """``count += cnt`` and :func:`_two_sum_into` for both sums, bit for bit."""
-    for p in range(count.shape[0]):
-        count[p] += cnt[p]
-    for acc, comp, x in ((acc1, comp1, x1), (acc2, comp2, x2)):
-        a = acc.reshape(-1)
-        e = comp.reshape(-1)
-        y = x.reshape(-1)
-        for j in range(a.shape[0]):
-            t = a[j] + y[j]
-            z = t - a[j]
-            e[j] += (a[j] - (t - z)) + (y[j] - z)
-            a[j] = t
-
-
-def _two_sum_into(acc: np.ndarray, comp: np.ndarray, x: np.ndarray) -> None:
-    """``acc + comp += x`` with the rounding error of ``acc + x`` kept in ``comp``."""
-    t = acc + x
-    z = t - acc
-    comp += (acc - (t - z)) + (x - z)
-    acc[...] = t
-
-
 def _lerp(a: np.ndarray, b: np.ndarray, t: np.ndarray) -> np.ndarray:
     """numpy's ``_lerp`` (used by ``np.quantile``), bit for bit."""
     with np.errstate(invalid="ignore"):             # inf - inf where a pose has no values
@@ -558,8 +762,122 @@ def _lerp(a: np.ndarray, b: np.ndarray, t: np.ndarray) -> np.ndarray:
 
 
 # -- the accumulator ----------------------------------------------------------------------
+class BlockSummary(NamedTuple):
+    """What :meth:`PoseStats.scan` keeps of a block: rows ``start .. start + n``, the valid
+    count per pose ``(P,)`` and, per (pose, column) ``(P, C)``, the block's own shift,
+    ``sum(x - shift)``, ``sum((x - shift)**2)``, min and max of the valid values."""
+
+    start: int
+    n: int
+    count: np.ndarray
+    shift: np.ndarray
+    s1: np.ndarray
+    s2: np.ndarray
+    min: np.ndarray
+    max: np.ndarray
+
+
+class _Counts:
+    """One scanning thread's histograms (histogram mode): per (pose, column) a window of
+    ``W = 2 n_bins`` keys at exponent ``ex`` (``iw = 2**-ex``) from key ``k0``, the range
+    this thread has seen, and the counts ``hi * _UNIT + low`` (rows padded: bin ``W`` is a
+    dump for the invalid values, and the row stride is an odd number of cache lines so
+    that the histograms of one pose do not share cache sets). The range needs at most
+    ``n_bins`` of the keys, so a window is moved only when the range grows by about half."""
+
+    def __init__(self, P: int, C: int, n_bins: int, hi_dtype) -> None:
+        self.W = W = 2 * n_bins
+        stride = -(-(W + 1) // 32) * 32
+        if (stride // 32) % 2 == 0:
+            stride += 32
+        self.hi = np.zeros((P, C, stride), hi_dtype)
+        self.low = np.zeros((P, C, stride), np.uint16)
+        self.pending = np.zeros(P, np.int64)
+        self.ex = np.zeros((P, C), np.int64)
+        self.k0 = np.zeros((P, C))
+        self.iw = np.ones((P, C))
+        self.has = np.zeros((P, C), bool)
+        self.wmin = np.full((P, C), np.inf)
+        self.wmax = np.full((P, C), -np.inf)
+        self.tmp = np.empty(W, np.int64)
+        self.bins = np.empty((0, P * C), np.uint16 if W < 2**16 - 1 else np.int32)
+
+    def room(self, n: int) -> np.ndarray:
+        """Work space for the bin indexes of a block of ``n`` samples."""
+        if self.bins.shape[0] < n:
+            self.bins = np.empty((n, self.bins.shape[1]), self.bins.dtype)
+        return self.bins[:n]
+
+
+class BlockScan:
+    """One block being scanned (:meth:`PoseStats.scanner`): :meth:`rows` for consecutive
+    row ranges as they are filled (each starting at a multiple of ``_RUN``, histogram
+    mode), then :meth:`close` once."""
+
+    def __init__(self, stats: PoseStats, block: np.ndarray, valid, start: int) -> None:
+        P, C = stats.n_poses, len(stats.columns)
+        n = block.shape[0]
+        self._stats, self._block, self._start, self._n = stats, block, start, n
+        self._has_valid = valid is not None
+        self._valid = valid if valid is not None else stats._no_mask
+        self._next = 0
+        self._sum = BlockSummary(start, n, np.zeros(P, np.int64), np.zeros((P, C)),
+                                 np.zeros((P, C)), np.zeros((P, C)), np.full((P, C), np.inf),
+                                 np.full((P, C), -np.inf))
+        self._sset = np.zeros(P, bool)
+        if not stats.exact:
+            self._xf, self._rs = _rows_view(block)
+            if self._xf is None:
+                raise ValueError("the block's sample rows must be contiguous (a C-contiguous "
+                                 "array or a pose slice of one)")
+            self._h = h = stats._thread_counts()
+            self._bins = h.room(n)
+
+    def rows(self, i0: int, i1: int) -> None:
+        """Scan rows ``i0 .. i1`` (the next ones, now filled)."""
+        if i0 != self._next or not i0 <= i1 <= self._n:
+            raise ValueError(f"rows must be scanned in order: expected rows from {self._next}"
+                             f" (of {self._n}), got {i0}..{i1}")
+        st, s = self._stats, self._sum
+        if not st.exact and i1 > i0:
+            if i0 % _RUN:
+                raise ValueError(f"a row range must start at a multiple of {_RUN}, got {i0}")
+            h = self._h
+            _hist_scan(self._xf, self._rs, i0, i1, st.n_poses, len(st.columns), self._valid,
+                       self._has_valid, s.shift, self._sset, h.k0, h.iw, h.W, self._bins,
+                       s.count, s.s1, s.s2, s.min, s.max)
+        self._next = i1
+
+    def close(self) -> BlockSummary:
+        """Finish the block (all rows scanned): count it, return its summary."""
+        if self._next != self._n:
+            raise ValueError(f"rows {self._next}..{self._n} of the block were not scanned")
+        st, s, n = self._stats, self._sum, self._n
+        P, C = st.n_poses, len(st.columns)
+        if n and st.exact:
+            block = np.ascontiguousarray(self._block)
+            ok = np.empty((n, P), bool)
+            _local_shift(block.reshape(-1), P * C, n, P, C, self._valid, self._has_valid,
+                         s.shift, self._sset)
+            _block_sums(block, self._valid, self._has_valid, s.shift, ok, s.count, s.s1,
+                        s.s2, s.min, s.max)
+            rows = st._store[self._start:self._start + n]
+            rows[...] = block
+            if int(s.count.sum()) != n * P:
+                rows[~ok] = np.inf
+        elif n:
+            h = self._h
+            _hist_fit(self._xf, self._rs, self._bins, s.count, s.min, s.max, h.ex, h.k0,
+                      h.iw, h.has, h.wmin, h.wmax, st.n_bins, h.W, h.hi, h.low, h.tmp)
+            _hist_count(self._bins, s.count, h.W, h.hi, h.low, h.pending)
+        self._next = -1                              # closed
+        with st._lock:
+            st._scanned += 1
+        return s
+
+
 class PoseStats:
-    """Streaming per-pose statistics over sample blocks.
+    """Streaming per-pose statistics over sample blocks, scanned by any threads.
 
     Parameters
     ----------
@@ -574,12 +892,13 @@ class PoseStats:
         Exact quantiles while ``n_samples_total * n_poses <= exact_limit`` (memory
         ``8 * n_samples_total * n_poses * n_columns`` bytes), histograms above.
     n_bins : int
-        Bins per (pose, column) histogram; even. Memory ``4 * n_poses * n_columns * n_bins``
-        bytes (6 if more than 2**31 - 1 samples), plus 2 bytes per value of the largest
-        block fed (the block's bin indexes; 4 if ``n_bins >= 65535``).
+        Bins per (pose, column) histogram, at least 2. Memory per scanning thread
+        ``8 * n_poses * n_columns * n_bins`` bytes (12 if more than 2**31 - 1 samples),
+        plus 2 bytes per value of the largest block it scans (the block's bin indexes; 4
+        if ``n_bins >= 32767``), and ``8 * n_poses * n_columns * n_bins`` for a result.
 
-    See the module docstring for validity, accuracy, the quantile error bound and
-    determinism.
+    See the module docstring for the two steps per block, validity, accuracy, the
+    quantile error bound and determinism.
     """
 
     def __init__(self, n_poses: int, columns: Sequence[str], *, n_samples_total: int,
@@ -596,15 +915,15 @@ class PoseStats:
             raise ValueError(f"columns must be distinct, got {self.columns}")
         if n_samples_total < 0:
             raise ValueError(f"n_samples_total must be >= 0, got {n_samples_total}")
-        if n_bins < 2 or n_bins % 2:
-            raise ValueError(f"n_bins must be an even number >= 2, got {n_bins}")
+        if n_bins < 2:
+            raise ValueError(f"n_bins must be at least 2, got {n_bins}")
         P, C = n_poses, len(self.columns)
         self.n_poses = P
         self.n_samples_total = n_samples_total
         self.n_bins = n_bins
         self.exact = n_samples_total * n_poses <= exact_limit
         self._rows = 0
-        # moments: count, shift, compensated sums of (x - K) and (x - K)**2, min, max
+        # moments: count, shift K, compensated sums of (x - K) and (x - K)**2, min, max
         self._count = np.zeros(P, np.int64)
         self._shift = np.zeros((P, C))
         self._s1 = np.zeros((P, C))
@@ -614,170 +933,125 @@ class PoseStats:
         self._min = np.full((P, C), np.inf)
         self._max = np.full((P, C), -np.inf)
         self._no_mask = np.ones((1, 1), bool)
+        self._lock = threading.Lock()
+        self._scanned = 0                    # blocks scanned, for the merged-counts cache
+        self._merged: tuple[int, int, Any] | None = None
         if self.exact:
             # invalid sample-poses are stored as +inf so that they sort last
             self._store = _prefaulted((n_samples_total, P, C), np.float64)
         else:
-            # counts = hi * _UNIT + low, (pose, column, bin), rows padded: bin n_bins is a
-            # dump for the invalid values, and the row stride is an odd number of cache
-            # lines so that the histograms of one pose do not share cache sets
-            self._count_dtype = np.int32 if n_samples_total < 2**31 - 1 else np.int64
-            hi = (np.uint16 if n_samples_total < 2**31 - 1 else
-                  np.uint32 if n_samples_total < 2**47 else np.uint64)
-            stride = -(-(n_bins + 1) // 32) * 32
-            if (stride // 32) % 2 == 0:
-                stride += 32
-            self._hi = _prefaulted((P, C, stride), hi)
-            self._low = _prefaulted((P, C, stride), np.uint16)
-            self._pending = np.zeros(P, np.int64)
-            self._lo = np.zeros((C, P))
-            self._w = np.ones((C, P))
-            self._ready = np.zeros(P, bool)
-            self._bins = np.empty((0, P * C), np.uint16 if n_bins < 2**16 - 1 else np.int32)
-            self._scratch = (np.empty(P, np.int64), np.empty((P, C)), np.empty((P, C)),
-                             np.empty((P, C)), np.empty((P, C)))
-            self._no_new = np.zeros(P, bool)
-            self._unseen = P                   # poses without any value yet
+            self._hi_dtype = (np.uint16 if n_samples_total < 2**31 - 1 else
+                              np.uint32 if n_samples_total < 2**47 else np.uint64)
+            self._threads: dict[int, _Counts] = {}
 
     # -- feeding ------------------------------------------------------------------------
     @property
     def n_seen(self) -> int:
-        """Number of samples (rows of blocks) fed so far."""
+        """Number of samples (rows of blocks) folded so far."""
         return self._rows
 
-    def update(self, block: np.ndarray, valid: np.ndarray | None = None) -> None:
-        """Fold one block ``(n_block_samples, n_poses, n_columns)`` into the statistics.
+    def scanner(self, block: np.ndarray, valid: np.ndarray | None = None, *,
+                start: int) -> BlockScan:
+        """A :class:`BlockScan` of ``block`` ``(n_block_samples, n_poses, n_columns)``, sample
+        rows ``start ..``, that may still be being filled: its rows are scanned as they are
+        ready (:meth:`BlockScan.rows`, while they are in cache), and
+        :meth:`BlockScan.close` gives the summary for :meth:`fold`. Thread-safe for
+        distinct blocks. The block's sample rows must each be contiguous (a C-contiguous
+        array or a pose slice of one).
 
         ``valid`` ``(n_block_samples, n_poses)`` bool marks the sample-poses to use; values
         that are not finite are left out as well.
         """
-        block = np.asarray(block, dtype=np.float64)
         P, C = self.n_poses, len(self.columns)
-        if block.ndim != 3 or block.shape[1:] != (P, C):
-            raise ValueError(f"block must have shape (n_samples, {P}, {C}) "
-                             f"(samples, poses, columns {self.columns}), got {block.shape}")
+        if (not isinstance(block, np.ndarray) or block.dtype != np.float64 or block.ndim != 3
+                or block.shape[1:] != (P, C)):
+            raise ValueError(f"block must be a float64 array of shape (n_samples, {P}, {C}) "
+                             f"(samples, poses, columns {self.columns}), got "
+                             f"{getattr(block, 'shape', type(block).__name__)}")
         n = block.shape[0]
+        start = int(start)
         if valid is not None:
             valid = np.ascontiguousarray(valid, dtype=bool)
             if valid.shape != (n, P):
                 raise ValueError(f"valid must have shape ({n}, {P}) like the block's first "
                                  f"two axes, got {valid.shape}")
-        if self._rows + n > self.n_samples_total:
-            raise ValueError(f"{self._rows + n} samples fed, more than n_samples_total="
+        if start < 0 or start + n > self.n_samples_total:
+            raise ValueError(f"rows {start}..{start + n} fed, more than n_samples_total="
                              f"{self.n_samples_total}")
-        if n == 0:
-            return
-        has_valid = valid is not None
-        vmask = valid if has_valid else self._no_mask
-        if self.exact:
-            self._update_exact(block, vmask, has_valid)
-        else:
-            self._update_hist(block, vmask, has_valid)
-        self._rows += n
+        return BlockScan(self, block, valid, start)
 
-    def _fold_moments(self, cnt, s1, s2, mn, mx) -> None:
-        self._count += cnt
-        _two_sum_into(self._s1, self._c1, s1)
-        _two_sum_into(self._s2, self._c2, s2)
-        np.minimum(self._min, mn, out=self._min)
-        np.maximum(self._max, mx, out=self._max)
-
-    def _update_exact(self, block, vmask, has_valid) -> None:
-        block = np.ascontiguousarray(block)
-        n = block.shape[0]
-        P, C = self.n_poses, len(self.columns)
-        ok = np.empty((n, P), bool)
-        cnt = np.empty(P, np.int64)
-        s1, s2 = np.empty((P, C)), np.empty((P, C))
-        mn, mx = np.empty((P, C)), np.empty((P, C))
-        _block_sums(block, vmask, has_valid, self._shift, ok, cnt, s1, s2, mn, mx)
-        new = (self._count == 0) & (cnt > 0)
-        if new.any():
-            # first values of these poses: shift them by this block's mean, sum again
-            self._shift[new] += s1[new] / cnt[new, None]
-            _block_sums(block, vmask, has_valid, self._shift, ok, cnt, s1, s2, mn, mx)
-        self._fold_moments(cnt, s1, s2, mn, mx)
-        rows = self._store[self._rows:self._rows + n]
-        rows[...] = block
-        if int(cnt.sum()) != n * P:
-            rows[~ok] = np.inf
-
-    def _update_hist(self, block, vmask, has_valid) -> None:
-        """Histogram mode: one fused pass for the sums and the bin indexes (bitwise the
-        sums of :func:`_block_sums`), the grid set or grown where needed, then the bins
-        counted pose by pose."""
-        n = block.shape[0]
-        P, C, N = self.n_poses, len(self.columns), self.n_bins
-        if self._bins.shape[0] < n:
-            self._bins = np.empty((n, P * C), self._bins.dtype)
-        bins = self._bins[:n]
-        cnt, s1, s2, mn, mx = self._scratch
-        xf, rs = _rows_view(block)
-        if xf is None:
+    def scan(self, block: np.ndarray, valid: np.ndarray | None = None, *,
+             start: int) -> BlockSummary:
+        """Scan one whole block (see :meth:`scanner`): its summary for :meth:`fold`, and
+        (histogram mode) its values counted into this thread's histograms (exact mode:
+        stored at their rows). Thread-safe for distinct blocks."""
+        block = np.asarray(block, dtype=np.float64)
+        if block.ndim == 3 and _rows_view(block)[0] is None:
             block = np.ascontiguousarray(block)
-            xf, rs = block.reshape(-1), P * C
-        _hist_scan(xf, rs, n, P, C, vmask, has_valid, self._shift, self._lo, self._w, N,
-                   bins, cnt, s1, s2, mn, mx)
-        new = self._no_new
-        if self._unseen:
-            new = (self._count == 0) & (cnt > 0)
-            if new.any():
-                # first values of these poses: shift them by this block's mean, sum again
-                self._shift[new] += s1[new] / cnt[new, None]
-                _pose_sums(xf, rs, n, P, C, vmask, has_valid, self._shift,
-                           np.flatnonzero(new), s1, s2)
-                self._init_grid(new, mn, mx)
-                self._unseen -= int(new.sum())
-        _fold_sums(self._count, cnt, self._s1, self._c1, s1, self._s2, self._c2, s2)
-        np.minimum(self._min, mn, out=self._min)
-        np.maximum(self._max, mx, out=self._max)
-        if _hist_fix_add(xf, rs, bins, cnt, mn, mx, self._lo, self._w, new, N,
-                         _MAX_DOUBLINGS, self._hi, self._low, self._pending) < 0:
-            # (needs values spanning ~2**4000 bin widths)
-            raise RuntimeError("histogram range did not converge")  # pragma: no cover
+        sc = self.scanner(block, valid, start=start)
+        sc.rows(0, block.shape[0])
+        return sc.close()
 
-    def _init_grid(self, init, mn, mx) -> None:
-        """The first grid of the poses in ``init`` from this block's range (see module)."""
-        N = self.n_bins
-        lo_v, hi_v = mn.T[:, init], mx.T[:, init]
-        d = hi_v - lo_v
-        centre = 0.5 * lo_v + 0.5 * hi_v
-        span = np.maximum(d * (1.0 + 2.0 * _PAD), np.abs(centre) * 2.0**-40)
-        span = np.maximum(span, 2.0**-1000)
-        w = np.ldexp(1.0, np.ceil(np.log2(span / N)).astype(np.int64))
-        w = np.where(N * w < span, 2.0 * w, w)
-        self._w[:, init] = w
-        self._lo[:, init] = np.floor((centre - 0.5 * N * w) / w) * w
-        self._ready |= init
+    def _thread_counts(self) -> _Counts:
+        key = threading.get_ident()
+        counts = self._threads.get(key)
+        if counts is None:
+            with self._lock:
+                counts = self._threads[key] = _Counts(self.n_poses, len(self.columns),
+                                                      self.n_bins, self._hi_dtype)
+        return counts
 
-    def _column_counts(self, j: int) -> np.ndarray:
-        """The ``(n_poses, n_bins)`` histograms of column ``j``."""
-        N = self.n_bins
-        c = self._hi[:, j, :N].astype(np.int64) * _UNIT + self._low[:, j, :N]
-        return c.astype(self._count_dtype, copy=False)
+    def fold(self, summary: BlockSummary) -> None:
+        """Fold a block summary from :meth:`scan` into the moments, min and max; blocks
+        must come strictly in row order (one thread)."""
+        if summary.start != self._rows:
+            raise ValueError(f"blocks must be folded in row order: expected the block "
+                             f"starting at row {self._rows}, got {summary.start}")
+        _fold_block(self._count, self._shift, self._s1, self._c1, self._s2, self._c2,
+                    self._min, self._max, summary.count, summary.shift, summary.s1,
+                    summary.s2, summary.min, summary.max)
+        self._rows += summary.n
 
-    @property
-    def _counts(self) -> np.ndarray:
-        """All histograms, ``(n_columns, n_poses, n_bins)``."""
-        return np.stack([self._column_counts(j) for j in range(len(self.columns))])
+    def update(self, block: np.ndarray, valid: np.ndarray | None = None) -> None:
+        """Scan and fold the next block (single-threaded use)."""
+        self.fold(self.scan(block, valid, start=self._rows))
+
+    # -- the final grid -----------------------------------------------------------------
+    def _grid(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Histogram mode: the merged counts (C, P, n_bins) on the final grid, its bin
+        widths and lower edges (P, C) (module docstring); cached until the next scan."""
+        key = (self._scanned, self._rows)
+        if self._merged is not None and self._merged[:2] == key:
+            return self._merged[2]
+        P, C, N = self.n_poses, len(self.columns), self.n_bins
+        ef = np.zeros((P, C), np.int64)
+        kf = np.zeros((P, C))
+        _final_grid(self._min, self._max, self._count, N, ef, kf)
+        big = self.n_samples_total >= 2**31 - 1
+        counts = np.zeros((C, P, N), np.int64 if big else np.int32)
+        for h in list(self._threads.values()):
+            _merge_counts(counts, ef, kf, self._count, h.ex, h.k0, h.iw, h.has, h.wmin,
+                          h.wmax, h.hi, h.low)
+        w = np.ldexp(1.0, ef)
+        grid = (counts, w, kf * w)
+        self._merged = (*key, grid)
+        return grid
 
     # -- results ------------------------------------------------------------------------
     def quantile_error_bound(self) -> dict[str, np.ndarray]:
         """Per column, ``(n_poses,)`` bound on the quantile error: 0 in exact mode, the
         final bin width in histogram mode (NaN for poses without values)."""
         out = {}
+        w = None if self.exact else self._grid()[1]
         for j, c in enumerate(self.columns):
-            if self.exact:
-                b = np.zeros(self.n_poses)
-            else:
-                b = self._w[j].copy()
+            b = np.zeros(self.n_poses) if self.exact else w[:, j].copy()
             b[self._count == 0] = np.nan
             out[c] = b
         return out
 
     def result(self) -> dict[str, np.ndarray]:
         """``{f"{col}_{stat}": (n_poses,) float64}`` for stat in :data:`STATS`, plus
-        ``"count"`` (n_poses,) int64. May be called at any time; feeding can go on."""
+        ``"count"`` (n_poses,) int64. May be called between blocks; feeding can go on."""
         n = self._count
         nf = n.astype(np.float64)
         has = n > 0
@@ -849,111 +1123,22 @@ class PoseStats:
 
     def _hist_quantiles(self, j: int, qs: np.ndarray, vmin: np.ndarray,
                         vmax: np.ndarray) -> np.ndarray:
-        P, N = self.n_poses, self.n_bins
         n = self._count
-        counts = self._column_counts(j)                   # (P, N)
-        stride = max(self._rows, 1) + 1
-        offs = np.arange(P, dtype=np.int64) * stride
-        cum = np.cumsum(counts, axis=1, dtype=np.int64)
-        cum += offs[:, None]                              # globally non-decreasing
-        flat = cum.ravel()
-        lo, w = self._lo[j], self._w[j]
+        counts, width, edge = self._grid()
         nn = np.maximum(n, 1)
-        pidx = np.arange(P)
-
-        def order_stat(k: np.ndarray) -> np.ndarray:       # k: (Q, P) ints in [0, n-1]
-            pos = np.searchsorted(flat, k + offs[None, :], side="right")
-            b = pos - (pidx * N)[None, :]
-            b = np.clip(b, 0, N - 1)
-            before = np.where(b > 0, cum[pidx[None, :], np.maximum(b - 1, 0)] - offs[None, :], 0)
-            inbin = np.maximum(counts[pidx[None, :], b], 1)
-            e = lo[None, :] + w[None, :] * (b + (k - before + 0.5) / inbin)
-            e = np.where(k == 0, vmin[None, :], e)
-            return np.where(k == nn[None, :] - 1, vmax[None, :], e)
-
         h = (nn - 1)[None, :] * qs[:, None]
         f = np.floor(h)
         g = h - f
         k1 = f.astype(np.int64)
         k2 = np.minimum(k1 + 1, nn[None, :] - 1)
-        e1, e2 = order_stat(k1), order_stat(k2)
+        e12 = np.full((2 * k1.shape[0], k1.shape[1]), np.nan)
+        lo, w = np.ascontiguousarray(edge[:, j]), np.ascontiguousarray(width[:, j])
+        vmn, vmx = np.ascontiguousarray(vmin), np.ascontiguousarray(vmax)
+        _order_stats(counts[j], np.concatenate([k1, k2]), lo, w, vmn, vmx, n, e12)
+        e1, e2 = e12[:k1.shape[0]], e12[k1.shape[0]:]
         est = e1 + g * (e2 - e1)
         with np.errstate(invalid="ignore"):
             return np.clip(est, vmin[None, :], vmax[None, :])
-
-
-class ShardedPoseStats:
-    """:class:`PoseStats` split by pose into ``shards`` parts, fed from several threads.
-
-    Poses are independent in every statistic, so the result is bitwise that of one
-    :class:`PoseStats` over all poses.  :meth:`feed` may be called concurrently from
-    worker threads, each with the block it just computed: every shard still takes the
-    blocks strictly in block order (a thread waits for its turn per shard, so two threads
-    form a pipeline over the shards), and the
-    kernels release the GIL, so statistics run on all cores.
-    """
-
-    def __init__(self, n_poses: int, columns: Sequence[str], *, n_samples_total: int,
-                 shards: int = 1, **kw) -> None:
-        import threading
-
-        shards = max(1, min(int(shards), int(n_poses)))
-        edges = np.linspace(0, n_poses, shards + 1).round().astype(int)
-        self.slices = [slice(int(a), int(b)) for a, b in zip(edges[:-1], edges[1:])]
-        # every shard decides exact vs histogram mode for the whole pose count
-        limit = kw.pop("exact_limit", 200_000)
-        exact = n_samples_total * n_poses <= limit
-        self.parts = [PoseStats(sl.stop - sl.start, columns, n_samples_total=n_samples_total,
-                                exact_limit=(10**18 if exact else -1), **kw)
-                      for sl in self.slices]
-        self.columns = list(columns)
-        self.exact = exact
-        self._turn = [0] * len(self.parts)
-        self._cv = threading.Condition()
-        self._aborted = False
-        self._next = 0
-
-    def feed(self, index: int, block: np.ndarray, valid: np.ndarray | None = None) -> None:
-        """Fold block number ``index`` (0, 1, 2, ...) in; blocks may arrive in any order
-        from any thread, each shard folds them in index order."""
-        for k in range(len(self.parts)):
-            with self._cv:
-                while self._turn[k] != index and not self._aborted:
-                    self._cv.wait()
-                if self._aborted:
-                    raise RuntimeError("statistics aborted")
-            sl = self.slices[k]
-            try:
-                self.parts[k].update(block[:, sl], None if valid is None else valid[:, sl])
-            except BaseException:
-                self.abort()
-                raise
-            with self._cv:
-                self._turn[k] += 1
-                self._cv.notify_all()
-
-    def update(self, block: np.ndarray, valid: np.ndarray | None = None) -> None:
-        """Fold in the next block (single-threaded use)."""
-        self.feed(self._next, block, valid)
-        self._next += 1
-
-    def abort(self) -> None:
-        """Wake and fail every thread waiting in :meth:`feed` (after an error elsewhere)."""
-        with self._cv:
-            self._aborted = True
-            self._cv.notify_all()
-
-    def result(self) -> dict[str, np.ndarray]:
-        res = [part.result() for part in self.parts]
-        return {k: np.concatenate([r[k] for r in res]) for k in res[0]}
-
-    def quantiles(self, qs: Sequence[float]) -> dict[str, np.ndarray]:
-        res = [part.quantiles(qs) for part in self.parts]
-        return {k: np.concatenate([r[k] for r in res], axis=1) for k in res[0]}
-
-    def quantile_error_bound(self) -> dict[str, np.ndarray]:
-        res = [part.quantile_error_bound() for part in self.parts]
-        return {k: np.concatenate([r[k] for r in res]) for k in res[0]}
 
 
 def quantile_interval(stats, q: float, n: int, columns: Sequence[str],
@@ -962,7 +1147,7 @@ def quantile_interval(stats, q: float, n: int, columns: Sequence[str],
 
     The interval between the order statistics of ranks ``l`` and ``u`` with
     ``P(l <= B < u) >= confidence``, ``B ~ Binomial(n, q)``; read from ``stats`` (a
-    :class:`PoseStats` or :class:`ShardedPoseStats`) as the quantiles at levels
+    :class:`PoseStats`) as the quantiles at levels
     ``(l - 1) / (n - 1)`` and ``(u - 1) / (n - 1)``.  Returns ``{col: (low, high)}``,
     each (n_poses,).
     """

@@ -2,8 +2,9 @@
 
 ``prepare`` does every check that can fail on bad input (so nothing is written for it);
 ``run`` samples in fixed blocks (see :mod:`screwerr.sampling`), propagates them on
-``workers`` threads, merges statistics in block order (so numbers do not depend on the
-worker count or batch size) and writes the results directory.
+``workers`` threads, which scan each block into the statistics as it is computed; the
+block summaries are folded in block order (so numbers do not depend on the worker count
+or batch size) and the results directory is written.
 """
 
 from __future__ import annotations
@@ -32,6 +33,7 @@ from .errors import InputError
 from .mechanisms import serial
 from .propagate import COLUMNS, SerialPropagator
 from .sources import build_sources
+from .stats import RUN as _CHUNK
 from .trajectory import from_config as trajectory_from_config
 
 STATS = ("mean", "std", "min", "max", "p50", "p95", "p99")
@@ -208,10 +210,14 @@ def build_copula(cfg, params) -> sampling.GaussianCopula:
 
 
 # -- the block pipeline ----------------------------------------------------------------
-def _block(plan: Plan, b: int, start: int, stop: int, out: np.ndarray | None = None):
+def _block(plan: Plan, b: int, start: int, stop: int, out: np.ndarray | None = None,
+           on_rows=None):
     """Sample and propagate one block: returns (x params, values (S, P, C)).
 
-    ``out`` (at least (S, P, C)) is filled when given (a recycled buffer).
+    ``out`` (at least (S, P, C)) is filled when given (a recycled buffer).  The serial
+    exact and first-order models fill it in chunks of ``_CHUNK`` samples, calling
+    ``on_rows(i0, i1)`` after each (so that the statistics read them while they are in
+    cache); the others call ``on_rows(0, S)`` once at the end.
     """
     params = plan.params
     n = stop - start
@@ -227,13 +233,21 @@ def _block(plan: Plan, b: int, start: int, stop: int, out: np.ndarray | None = N
     if out is None:
         out = np.empty((n, prop.n_poses, len(plan.columns)))
     vals = out[:n]
-    if plan.model == "exact":
-        prop.exact(delta, vals)
-    elif plan.model == "linear":
-        prop.linear(delta, vals)
-    else:
+    if plan.model == "both":
         prop.exact(delta, vals[:, :, :8])
         prop.linear(delta, vals[:, :, 8:])
+    elif plan.parallel:
+        (prop.exact if plan.model == "exact" else prop.linear)(delta, vals)
+    else:
+        model = prop.exact if plan.model == "exact" else prop.linear
+        for i0 in range(0, n, _CHUNK):
+            i1 = min(n, i0 + _CHUNK)
+            model(delta[i0:i1], vals[i0:i1])
+            if on_rows is not None:
+                on_rows(i0, i1)
+        return x, vals
+    if on_rows is not None:
+        on_rows(0, n)
     return x, vals
 
 
@@ -281,20 +295,20 @@ def _param_slices(plan: Plan) -> list[slice]:
     return out
 
 
-def iterate_blocks(plan: Plan, workers: int = 1, on_block=None, blocks=None,
-                   on_error=None):
+def iterate_blocks(plan: Plan, workers: int = 1, on_block=None, blocks=None, stats=None):
     """Compute every block on ``workers`` threads; yield what ``on_block`` makes of each,
-    in block order.
+    in block order.  With ``stats`` (a :class:`~screwerr.stats.PoseStats` for the error
+    columns) every block is scanned into it as it is computed, and each item yielded is
+    ``(block summary, what on_block made)``: the caller folds the summaries, in order.
 
     ``on_block(b, start, stop, x, values)`` runs on the worker thread right after block
     ``b`` is computed, with the sampled parameters ``x`` (S, n_params) and the error
     values (S, P, C) in that thread's work buffer, which the next block overwrites: it
-    must fold the values into statistics (see :class:`~screwerr.stats.ShardedPoseStats`)
-    and return copies of what the caller needs.  The default returns ``(b, start, stop,
-    x, values.copy())``.  ``on_error()`` runs when a block fails or the caller stops
-    early (to release threads waiting in ordered statistics).  Look-ahead is bounded, so memory does not grow with the sample
-    count; each thread reuses one buffer (fresh multi-MB arrays cost more in page faults
-    and cache misses than the kernels that fill them).
+    must return copies of what the caller needs.  The
+    default returns ``(b, start, stop, x, values.copy())``.  Look-ahead is bounded, so
+    memory does not grow with the sample count; each thread reuses one buffer (fresh
+    multi-MB arrays cost more in page faults and cache misses than the kernels that fill
+    them).
     """
     if on_block is None:
         def on_block(b, s, e, x, vals):
@@ -312,14 +326,15 @@ def iterate_blocks(plan: Plan, workers: int = 1, on_block=None, blocks=None,
         if buf is None:
             buf = local.buf = np.empty(shape)
         out = []
-        try:
-            for b, (s, e) in task:
+        for b, (s, e) in task:
+            if stats is None:
                 x, vals = _block(plan, b, s, e, buf)
                 out.append(on_block(b, s, e, x, vals))
-        except BaseException:
-            if on_error is not None:
-                on_error()
-            raise
+                continue
+            scan = stats.scanner(buf[:e - s], start=s)
+            x, vals = _block(plan, b, s, e, buf, on_rows=scan.rows)
+            summary = scan.close()
+            out.append((summary, on_block(b, s, e, x, vals)))
         return out
 
     if workers <= 1:
@@ -344,8 +359,6 @@ def iterate_blocks(plan: Plan, workers: int = 1, on_block=None, blocks=None,
         except BaseException:
             for f in pending:
                 f.cancel()
-            if on_error is not None:
-                on_error()
             raise
 
 
@@ -377,14 +390,14 @@ def _p99_widths(stats, n: int, plan: Plan) -> dict[str, float | None]:
 def _warm_up(plan: Plan, workers: int) -> float:
     """Compile every kernel the run will call (numba; cached on disk after the first
     run) on a tiny block of the real shapes, so that timings measure the run itself."""
-    from .stats import ShardedPoseStats
+    from .stats import PoseStats
 
     t0 = time.perf_counter()
     n = min(plan.samples, 4)
     _x, vals = _block(plan, 0, 0, n)
     for limit in (10**18, -1):                      # exact and histogram quantiles
-        st = ShardedPoseStats(plan.propagator.n_poses, plan.columns, n_samples_total=2 * n,
-                              shards=workers, exact_limit=limit)
+        st = PoseStats(plan.propagator.n_poses, plan.columns, n_samples_total=2 * n,
+                       exact_limit=limit)
         st.update(vals)
         st.update(vals)
         st.result()
@@ -399,7 +412,7 @@ def run(plan: Plan, *, workers: int = 1,
 
     from .results import ParquetStreamWriter, units_from_columns, write_csv, write_json, \
         write_parquet, write_xlsx
-    from .stats import ShardedPoseStats, quantile_interval, trajectory_extremes
+    from .stats import PoseStats, quantile_interval, trajectory_extremes
 
     t_start = time.perf_counter()
     started = datetime.now(timezone.utc).isoformat(timespec="seconds")
@@ -409,7 +422,7 @@ def run(plan: Plan, *, workers: int = 1,
     P = plan.propagator.n_poses
     cols = plan.columns
     t_s = plan.trajectory.t_s
-    stats = ShardedPoseStats(P, cols, n_samples_total=plan.samples, shards=workers)
+    stats = PoseStats(P, cols, n_samples_total=plan.samples)
     param_names = [p.name for p in plan.params]
 
     flag_convergence = plan.parallel and plan.model != "linear"
@@ -444,21 +457,17 @@ def run(plan: Plan, *, workers: int = 1,
         pose_out = {o: np.zeros(P, np.int64) for o in spec}
         any_out = {o: 0 for o in spec}
 
-        def abort_all():
-            stats.abort()
-            if iso_stats is not None:
-                iso_stats.abort()
-
         iso_cols = ["AP_mm", "RP_mm", "APr_rad", "RPr_rad"]
-        iso_stats = (ShardedPoseStats(P, iso_cols, n_samples_total=plan.nested[0],
-                                      shards=workers)
+        iso_stats = (PoseStats(P, iso_cols, n_samples_total=plan.nested[0])
                      if plan.nested is not None else None)
 
         def per_block(b, start, stop, x, vals):
-            """On the worker: statistics, and copies of what this thread writes."""
-            stats.feed(b, vals)
+            """On the worker (the error values already scanned): copies of what this
+            thread writes and folds."""
+            iso = None
             if iso_stats is not None:
-                iso_stats.feed(b, iso9283_block(vals[:, :, :8], plan.nested[1]))
+                iso = iso_stats.scan(iso9283_block(vals[:, :, :8], plan.nested[1]),
+                                     start=start // plan.nested[1])
             beyond = {}
             for o, j, lim in spec_idx:
                 bad = np.abs(vals[:, :, j]) > lim        # NaN compares False: not counted
@@ -469,13 +478,16 @@ def run(plan: Plan, *, workers: int = 1,
                 diff = (np.abs(d).max(axis=(0, 1)), np.einsum("spc,spc->c", d, d))
             k = min(stop, cloud_n) - start
             keep = (x[:k].copy(), vals[:k].copy()) if k > 0 else None
-            return start, stop, keep, diff, beyond
+            return start, stop, keep, diff, beyond, iso
 
         norms = plan.norm_columns
         auto_rounds = []
         for b0, b1 in _rounds(plan):
-            for start, stop, keep, diff, beyond in iterate_blocks(
-                    plan, workers, per_block, blocks=(b0, b1), on_error=abort_all):
+            for summary, (start, stop, keep, diff, beyond, iso) in iterate_blocks(
+                    plan, workers, per_block, blocks=(b0, b1), stats=stats):
+                stats.fold(summary)
+                if iso is not None:
+                    iso_stats.fold(iso)
                 t1 = time.perf_counter()
                 for o, (per_pose, n_any) in beyond.items():
                     pose_out[o] += per_pose
@@ -526,7 +538,7 @@ def run(plan: Plan, *, workers: int = 1,
         bound = stats.quantile_error_bound()
         record["quantiles"] = {
             "method": "exact" if stats.exact else
-                      f"histogram ({stats.parts[0].n_bins} bins per pose and column)",
+                      f"histogram ({stats.n_bins} bins per pose and column)",
             "error_bound": {c: float(np.nanmax(bound[c])) if np.isfinite(bound[c]).any()
                             else None for c in cols}}
         record["p99_intervals"] = {}
@@ -640,7 +652,6 @@ def run(plan: Plan, *, workers: int = 1,
         if blas_limit is not None:
             blas_limit.restore_original_limits()
     except BaseException:
-        stats.abort()
         if blas_limit is not None:
             blas_limit.restore_original_limits()
         for w in (cloud_w, samp_w):

@@ -303,7 +303,8 @@ def test_first_order_numbers_do_not_depend_on_workers(tmp_path):
 
 
 def test_a_failing_block_does_not_hang_the_workers(tmp_path, monkeypatch):
-    """An error in one worker's block aborts the ordered statistics of the others."""
+    """An error in one worker's block ends the run (exit 3) without hanging the other
+    worker or leaving a half-written cloud."""
     import screwerr.study as study
 
     real = study._block

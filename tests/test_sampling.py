@@ -75,3 +75,24 @@ def test_compiled_inverse_cdfs_match_the_reference():
     U = np.random.default_rng(1).random((4096, len(dists)))
     np.testing.assert_allclose(sampling.ParamTable(dists).ppf(U),
                                sampling.sample_params(dists, U), rtol=1e-13, atol=1e-16 * 0.1)
+
+
+def test_vectorised_normal_quantile_is_bitwise_the_scalar_one():
+    """The two-pass ndtri (central branch vectorised, tails one by one) gives bit for bit
+    what AS 241 gives value by value, on both sides of the 0.425 branch point."""
+    from screwerr.sampling import _ndtri, _ndtri_into
+    import numba
+
+    @numba.njit
+    def scalar(p, out):
+        for i in range(p.shape[0]):
+            out[i] = _ndtri(p[i])
+
+    rng = np.random.default_rng(3)
+    p = np.concatenate([rng.random(50_000), 0.5 + rng.uniform(-1, 1, 2000) * 1e-12 + 0.425,
+                        0.5 - 0.425 + rng.uniform(-1, 1, 2000) * 1e-12,
+                        [0.075, 0.925, 0.5, 2.0**-54, 1 - 2.0**-53, 1e-300]])
+    a, b = np.empty_like(p), np.empty_like(p)
+    scalar(p, a)
+    _ndtri_into(p, b, np.empty(p.size, np.int64))
+    assert a.tobytes() == b.tobytes()

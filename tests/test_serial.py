@@ -405,3 +405,33 @@ def test_monte_carlo_spread_matches_the_propagated_covariance():
     std = np.sqrt(np.einsum("pim,m,pim->pi", J, var, J))
     got = lin[..., [0, 1, 2, 4, 5, 6]].std(axis=0)
     np.testing.assert_allclose(got, std, rtol=0.03, atol=1e-12)
+
+
+def test_screws_that_act_alike_are_merged_without_changing_the_first_order_model():
+    """Encoder and D–H theta errors turn the same axis: their Jacobian rows are merged,
+    and the first-order product through the merged factors equals the direct one to
+    rounding (a few eps of the sum of the magnitudes of its terms)."""
+    chain = puma_dh()
+    srcs = _mixed(chain)
+    prop = SerialPropagator(chain, srcs, Q)
+    J = prop.jacobian_matrix                               # (m, P * 6)
+    A, B = prop.jacobian_factors
+    m = prop.m
+    assert B.shape[0] <= m - 6                             # at least the six encoders
+    assert (np.count_nonzero(A, axis=1) == 1).all()        # each screw one merged row
+    np.testing.assert_allclose(A @ B, J, rtol=0, atol=16 * np.finfo(float).eps
+                               * np.abs(J).max())
+    d = delta_of(srcs, sample(srcs, 300))
+    lin = prop.linear(d)
+    G = (d @ J).reshape(len(d), len(Q), 6)
+    scale = (np.abs(d) @ np.abs(J)).reshape(G.shape)
+    err = np.abs(lin[..., [0, 1, 2, 4, 5, 6]] - G)
+    assert (err <= 8 * np.finfo(float).eps * scale).all()
+    # a row 1e-9 (relative) off a multiple of another is a screw of its own
+    from screwerr.propagate import _merged
+
+    off = J[0] * 3.0
+    off[0] += 1e-9 * np.linalg.norm(J[0])
+    A2, B2 = _merged(np.vstack([J, off, 3.0 * J[0]]))
+    assert B2.shape[0] == B.shape[0] + 1
+    assert A2[-1].nonzero()[0].tolist() == [0] and A2[-1, 0] == pytest.approx(3.0)

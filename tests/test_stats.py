@@ -218,8 +218,10 @@ def test_histogram_range_grows_on_both_sides_with_a_mask():
             v = x[valid[:, p], p, j]
             for name, q in QUANTILES.items():
                 assert abs(r[f"{c}_{name}"][p] - np.quantile(v, q)) <= bound[c][p] * (1 + 1e-9)
-            lo, w = s._lo[j, p], s._w[j, p]
-            assert lo <= v.min() and v.max() <= lo + 256 * w
+            _counts, width, edge = s._grid()
+            lo, w = edge[p, j], width[p, j]
+            assert lo <= v.min() and v.max() < lo + 256 * w
+            assert w <= 2 * (v.max() - v.min()) / 255      # the final grid fits the range
     for name in QUANTILES:
         np.testing.assert_array_equal(r[f"rz_rad_{name}"], 0.0)
     np.testing.assert_array_equal(r["count"], valid.sum(axis=0))
@@ -228,7 +230,13 @@ def test_histogram_range_grows_on_both_sides_with_a_mask():
 def test_histogram_memory_does_not_grow_with_the_sample_count():
     small = PoseStats(5, COLS, n_samples_total=10_000, exact_limit=0)
     big = PoseStats(5, COLS, n_samples_total=10**9, exact_limit=0)
-    assert small._counts.shape == big._counts.shape == (3, 5, 4096)
+    block = np.random.default_rng(0).standard_normal((1000, 5, 3))
+    for s in (small, big):
+        s.update(block)
+        assert s._grid()[0].shape == (3, 5, 4096)          # (columns, poses, bins)
+        (counts,) = s._threads.values()                 # one scanning thread
+        assert counts.hi.shape[:2] == counts.low.shape[:2] == (5, 3)
+    assert small._threads.popitem()[1].low.shape == big._threads.popitem()[1].low.shape
     assert not hasattr(big, "_store")
     exact = PoseStats(5, COLS, n_samples_total=1000)
     assert exact.exact and exact._store.shape == (1000, 5, 3)
@@ -250,7 +258,7 @@ def test_bad_shapes_and_overfeeding_are_rejected():
     with pytest.raises(ValueError, match="more than n_samples_total=10"):
         s.update(np.zeros((3, 3, 3)))
     with pytest.raises(ValueError, match="n_bins"):
-        PoseStats(3, COLS, n_samples_total=10, n_bins=7)
+        PoseStats(3, COLS, n_samples_total=10, n_bins=1)
 
 
 # -- trajectory extremes --------------------------------------------------------------------
@@ -283,33 +291,72 @@ def test_trajectory_extremes_of_a_real_result():
     assert trajectory_extremes(r, None, COLS)["dx_mm"]["mean"]["t_s"] is None
 
 
-def test_sharded_stats_are_bitwise_the_unsharded_ones():
-    from screwerr.stats import PoseStats, ShardedPoseStats
+def test_scans_on_any_threads_in_any_order_are_bitwise_one_sequential_update():
+    """Blocks scanned on several threads, in shuffled order and with different block
+    assignments, then folded in row order: bitwise the single-threaded result."""
+    import threading
 
     rng = np.random.default_rng(5)
-    blocks = [rng.standard_normal((300, 7, 3)) * 1e-3 + 0.5 for _ in range(4)]
+    x = rng.standard_normal((2400, 7, 3)) * np.array([1e-3, 2.0, 1e-6]) + 0.5
+    x[1200:1500, :, 1] *= 40.0                      # a later block widens the range
+    valid = rng.random((2400, 7)) < 0.9
+    edges = list(range(0, 2401, 300))
     for limit in (10**9, 0):
-        one = PoseStats(7, ["a", "b", "c"], n_samples_total=1200, exact_limit=limit)
-        many = ShardedPoseStats(7, ["a", "b", "c"], n_samples_total=1200, shards=3,
-                                exact_limit=limit)
-        for b in blocks:
-            one.update(b)
-            many.update(b)
-        r1, r2 = one.result(), many.result()
-        assert r1.keys() == r2.keys()
-        for k in r1:
-            np.testing.assert_array_equal(r1[k], r2[k])
+        one = PoseStats(7, COLS, n_samples_total=2400, exact_limit=limit, n_bins=128)
+        for a, b in zip(edges[:-1], edges[1:]):
+            one.update(x[a:b], valid[a:b])
+        ref = one.result()
+        for workers, seed in ((2, 0), (3, 1), (5, 2)):
+            many = PoseStats(7, COLS, n_samples_total=2400, exact_limit=limit, n_bins=128)
+            order = np.random.default_rng(seed).permutation(len(edges) - 1)
+            summaries = {}
+            done = threading.Barrier(workers)      # all alive at once: distinct threads
+
+            def work(mine):
+                for k in mine:
+                    a, b = edges[k], edges[k + 1]
+                    summaries[k] = many.scan(x[a:b], valid[a:b], start=a)
+                done.wait()
+
+            threads = [threading.Thread(target=work, args=(order[t::workers],))
+                       for t in range(workers)]
+            for t in threads:
+                t.start()
+            for t in threads:
+                t.join()
+            for k in range(len(edges) - 1):
+                many.fold(summaries[k])
+            if not many.exact:
+                assert len(many._threads) == workers
+            got = many.result()
+            for key in ref:
+                assert got[key].tobytes() == ref[key].tobytes(), (limit, workers, key)
+            assert many.quantiles([0.1, 0.9])["dx_mm"].tobytes() == \
+                one.quantiles([0.1, 0.9])["dx_mm"].tobytes()
+
+
+def test_folding_out_of_row_order_is_refused():
+    s = PoseStats(2, COLS, n_samples_total=100, exact_limit=0)
+    first = s.scan(np.zeros((10, 2, 3)), start=0)
+    second = s.scan(np.ones((10, 2, 3)), start=10)
+    with pytest.raises(ValueError, match="row order: expected the block starting at row 0"):
+        s.fold(second)
+    s.fold(first)
+    s.fold(second)
+    assert s.n_seen == 20
 
 
 # -- bitwise against a slow reference -------------------------------------------------------
 class SlowPoseStats:
     """Plain-numpy statement of the module docstring's rules, to compare bit for bit:
-    validity; per pose the shift ``K`` = mean of its first block with valid values; per
-    block the sums of ``x - K`` and ``(x - K)**2`` in sample order in runs of 128 samples,
-    the run partials summed in order; TwoSum across blocks; the first-block grid, grown by
-    doubling towards the outlying side; the quantile estimate of the docstring."""
+    validity; per block and pose the shift ``k`` = mean of the valid values of its first
+    run of 128 samples with any; the sums of ``x - k`` and ``(x - k)**2`` in sample order
+    in runs of 128 samples, the run partials summed in order; carried to the shift ``K`` of
+    the pose's first block with values and added with TwoSum; the final histogram counted
+    directly on the lattice grid of the full range; the quantile estimate of the
+    docstring."""
 
-    RUN, PAD = 128, 0.05
+    RUN = 128
 
     def __init__(self, P, C, n_bins, exact):
         self.P, self.C, self.N, self.exact = P, C, n_bins, exact
@@ -317,8 +364,6 @@ class SlowPoseStats:
         self.shift = np.zeros((P, C))
         self.s1, self.c1, self.s2, self.c2 = (np.zeros((P, C)) for _ in range(4))
         self.mn, self.mx = np.full((P, C), np.inf), np.full((P, C), -np.inf)
-        self.hist = np.zeros((P, C, n_bins), np.int64)
-        self.lo, self.w = np.zeros((P, C)), np.ones((P, C))
         self.values = []
 
     @staticmethod
@@ -326,6 +371,16 @@ class SlowPoseStats:
         """0.0 + parts[0] + parts[1] + ... along axis 0, strictly in order."""
         zero = np.zeros((1,) + parts.shape[1:])
         return np.cumsum(np.concatenate([zero, parts]), axis=0)[-1]
+
+    def _local_shift(self, x, ok):
+        k = np.zeros((self.P, self.C))
+        for p in range(self.P):
+            for i0 in range(0, len(x), self.RUN):
+                sel = ok[i0:i0 + self.RUN, p]
+                if sel.any():
+                    k[p] = self._ordered_sum(x[i0:i0 + self.RUN, p][sel]) / sel.sum()
+                    break
+        return k
 
     def _block_sums(self, x, ok, shift):
         # invalid entries add +0.0: a no-op on partials that start at +0.0 (never -0.0)
@@ -348,53 +403,36 @@ class SlowPoseStats:
         if valid is not None:
             ok &= valid
         cnt = ok.sum(axis=0).astype(np.int64)
-        s1, s2 = self._block_sums(x, ok, self.shift)
+        k = self._local_shift(x, ok)
+        s1, s2 = self._block_sums(x, ok, k)
         new = (self.count == 0) & (cnt > 0)
-        self.shift[new] += s1[new] / cnt[new, None]
-        s1, s2 = self._block_sums(x, ok, self.shift)
+        self.shift[new] = k[new] + s1[new] / cnt[new, None]
+        has = cnt > 0
+        nf = cnt.astype(np.float64)[:, None]
+        d = k - self.shift
+        x1 = s1 + nf * d
+        x2 = (s2 + (2.0 * d) * s1) + (nf * d) * d
         self.count += cnt
-        for acc, comp, v in ((self.s1, self.c1, s1), (self.s2, self.c2, s2)):
+        for acc, comp, v in ((self.s1, self.c1, x1), (self.s2, self.c2, x2)):
             t = acc + v
             z = t - acc
-            comp += (acc - (t - z)) + (v - z)
-            acc[...] = t
+            comp[...] = np.where(has[:, None], comp + ((acc - (t - z)) + (v - z)), comp)
+            acc[...] = np.where(has[:, None], t, acc)
         bmn = self._first_extreme(np.where(ok[:, :, None], x, np.inf), np.min)
         bmx = self._first_extreme(np.where(ok[:, :, None], x, -np.inf), np.max)
-        np.minimum(self.mn, bmn, out=self.mn)
-        np.maximum(self.mx, bmx, out=self.mx)
-        if self.exact:
-            self.values.append(np.where(ok[:, :, None], x, np.nan))
-            return
-        N = self.N
-        for p in range(self.P):
-            for c in range(self.C):
-                if not cnt[p]:
-                    continue
-                if new[p]:                                  # the first grid
-                    a, b = bmn[p, c], bmx[p, c]
-                    centre = 0.5 * a + 0.5 * b
-                    span = max((b - a) * (1.0 + 2.0 * self.PAD), abs(centre) * 2.0**-40,
-                               2.0**-1000)
-                    w = 2.0 ** math.ceil(math.log2(span / N))
-                    w = 2.0 * w if N * w < span else w
-                    self.w[p, c] = w
-                    self.lo[p, c] = math.floor((centre - 0.5 * N * w) / w) * w
-                h = self.hist[p, c]
-                while True:                                 # doublings
-                    down = bmn[p, c] < self.lo[p, c]
-                    if not (down or bmx[p, c] > self.lo[p, c] + N * self.w[p, c]):
-                        break
-                    merged = h[0::2] + h[1::2]
-                    h[:] = 0
-                    if down:
-                        h[N // 2:] = merged
-                        self.lo[p, c] -= N * self.w[p, c]
-                    else:
-                        h[:N // 2] = merged
-                    self.w[p, c] *= 2.0
-                v = x[ok[:, p], p, c]
-                b = np.clip(np.floor((v - self.lo[p, c]) * (1.0 / self.w[p, c])), 0, N - 1)
-                h += np.bincount(b.astype(np.int64), minlength=N)
+        self.mn = np.where(bmn < self.mn, bmn, self.mn)
+        self.mx = np.where(bmx > self.mx, bmx, self.mx)
+        self.values.append(np.where(ok[:, :, None], x, np.nan))
+
+    def grid(self, p, c):
+        """Exponent and first key of the final grid of (pose, column): the range's
+        lattice exponent (module docstring), found here by a plain upward search."""
+        lo, hi, N = self.mn[p, c], self.mx[p, c], self.N
+        m = max(abs(lo), abs(hi))
+        e = max(-1000, math.frexp(m)[1] - 40) if m > 0 else -1000
+        while math.floor(hi * 2.0**-e) - math.floor(lo * 2.0**-e) > N - 1:
+            e += 1
+        return e, math.floor(lo * 2.0**-e)
 
     def result(self, columns):
         n = self.count
@@ -413,22 +451,30 @@ class SlowPoseStats:
                 out[f"{col}_{name}"] = np.array([self._quantile(p, j, q) for p in range(self.P)])
         return out
 
+    def width(self, p, j):
+        return 2.0 ** self.grid(p, j)[0] if self.count[p] else np.nan
+
     def _quantile(self, p, j, q):
         n = int(self.count[p])
         if n == 0:
             return np.nan
+        v = np.concatenate([b[:, p, j] for b in self.values])
+        v = v[~np.isnan(v)]
         if self.exact:
-            v = np.concatenate([b[:, p, j] for b in self.values])
-            return np.quantile(v[~np.isnan(v)], q)
-        counts = self.hist[p, j]
+            return np.quantile(v, q)
+        e, k0 = self.grid(p, j)
+        keys = np.array([math.floor(t * 2.0**-e) for t in v]) - k0
+        assert keys.min() >= 0 and keys.max() < self.N
+        counts = np.bincount(keys.astype(np.int64), minlength=self.N)
         cum = np.cumsum(counts)
-        vmin, vmax, lo, w = self.mn[p, j], self.mx[p, j], self.lo[p, j], self.w[p, j]
+        vmin, vmax, w = self.mn[p, j], self.mx[p, j], 2.0**e
+        lo = k0 * w
 
         def order_stat(k):
             b = min(int(np.searchsorted(cum, k, side="right")), self.N - 1)
             before = int(cum[b - 1]) if b > 0 else 0
-            e = lo + w * (b + (k - before + 0.5) / max(int(counts[b]), 1))
-            return vmax if k == n - 1 else (vmin if k == 0 else e)
+            est = lo + w * (b + (k - before + 0.5) / max(int(counts[b]), 1))
+            return vmax if k == n - 1 else (vmin if k == 0 else est)
 
         h = (n - 1) * q
         f = math.floor(h)
@@ -493,7 +539,7 @@ def test_bitwise_equal_to_the_slow_reference(kind, exact_limit):
             assert r[key].dtype == e[key].dtype and r[key].tobytes() == e[key].tobytes(), key
     if not s.exact:
         for j, c in enumerate(cols):
-            w = np.where(ref.count > 0, ref.w[:, j], np.nan)
+            w = np.array([ref.width(p, j) for p in range(P)])
             np.testing.assert_array_equal(s.quantile_error_bound()[c], w)
 
 
@@ -518,3 +564,51 @@ def test_pose_slices_and_other_layouts_give_bitwise_the_same_result():
         for name in layouts:
             for key in res["c"]:
                 assert res[name][key].tobytes() == res["c"][key].tobytes(), (name, key)
+
+
+def test_a_block_scanned_in_row_ranges_is_bitwise_the_whole_block():
+    """What the engine does (rows scanned as they are computed, in ranges that start at
+    multiples of RUN) changes nothing, also with a mask, NaN and a pose that starts late."""
+    from screwerr.stats import RUN
+
+    rng = np.random.default_rng(11)
+    x = rng.standard_normal((3000, 6, 3)) * 1e-3 + 0.2
+    x[rng.random((3000, 6, 3)) < 0.003] = np.nan
+    valid = rng.random((3000, 6)) < 0.9
+    valid[:300, 5] = False                       # no value in the first runs of block 0
+    for limit in (0, 10**9):
+        whole = PoseStats(6, COLS, n_samples_total=3000, exact_limit=limit, n_bins=256)
+        parts = PoseStats(6, COLS, n_samples_total=3000, exact_limit=limit, n_bins=256)
+        for a in range(0, 3000, 1024):
+            b = min(3000, a + 1024)
+            whole.update(x[a:b], valid[a:b])
+            buf = np.ascontiguousarray(x[a:b])
+            sc = parts.scanner(buf, valid[a:b], start=a)
+            cuts = [0, RUN, 3 * RUN, 3 * RUN, b - a]  # uneven ranges, one empty
+            for i0, i1 in zip(cuts[:-1], cuts[1:]):
+                sc.rows(i0, i1)
+            parts.fold(sc.close())
+        r1, r2 = whole.result(), parts.result()
+        for key in r1:
+            assert r1[key].tobytes() == r2[key].tobytes(), (limit, key)
+
+
+def test_scanner_misuse_is_refused():
+    from screwerr.stats import RUN
+
+    s = PoseStats(2, COLS, n_samples_total=4096, exact_limit=0)
+    block = np.zeros((1024, 2, 3))
+    sc = s.scanner(block, start=0)
+    with pytest.raises(ValueError, match="in order: expected rows from 0"):
+        sc.rows(RUN, 2 * RUN)
+    sc.rows(0, 10)
+    with pytest.raises(ValueError, match="multiple of 128"):
+        sc.rows(10, 20)
+    with pytest.raises(ValueError, match="were not scanned"):
+        s.scanner(block, start=0).close()
+    with pytest.raises(ValueError, match="rows must be contiguous"):
+        s.scanner(np.zeros((8, 2, 4))[:, :, :3], start=0)
+    with pytest.raises(ValueError, match="float64 array of shape"):
+        s.scanner(np.zeros((8, 3, 3)), start=0)
+    with pytest.raises(ValueError, match="more than n_samples_total"):
+        s.scanner(block, start=4000)
