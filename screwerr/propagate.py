@@ -110,6 +110,13 @@ class Propagator:
                     self._factors = _merged(self.jacobian_matrix)
         return self._factors
 
+    def linear_operands(self) -> tuple[np.ndarray | None, np.ndarray]:
+        """``(A, B)`` of :attr:`jacobian_factors`, or ``(None, jacobian_matrix)``: the
+        first-order errors of ``delta`` are ``delta @ A @ B`` (or ``delta @ B``) then the
+        norms (:func:`kernels.linear_finish`)."""
+        f = self.jacobian_factors if self.m else None
+        return (None, self.jacobian_matrix) if f is None else f
+
     def linear(self, delta: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
         """First-order errors, delta (S, m) -> (S, P, 8): one GEMM (two through the
         low-rank factors, where they exist) into a work array (S, P * 6), then the norms."""

@@ -195,6 +195,72 @@ def _local_shift(xf, rs, n, P, C, valid, has_valid, shift, sset):  # pragma: no 
             break
 
 
+@njit(cache=True, nogil=True, inline="always")
+def _four(xf, r, urs, rb, uPC, j0, j1, shf, t1, t2, bmn, bmx, off, iw, top, bf
+          ):  # pragma: no cover
+    """Sums, min, max and bin indexes of columns ``j0 .. j1`` of the four rows at ``r``
+    (all valid): added in sample order, as one sample at a time would."""
+    r2 = r + urs
+    r3 = r2 + urs
+    r4 = r3 + urs
+    rb2 = rb + uPC
+    rb3 = rb2 + uPC
+    rb4 = rb3 + uPC
+    for j in range(j0, j1):
+        v1 = xf[r + j]
+        v2 = xf[r2 + j]
+        v3 = xf[r3 + j]
+        v4 = xf[r4 + j]
+        sh = shf[j]
+        d1 = v1 - sh
+        d2 = v2 - sh
+        d3 = v3 - sh
+        d4 = v4 - sh
+        t1[j] = (((t1[j] + d1) + d2) + d3) + d4
+        t2[j] = (((t2[j] + d1 * d1) + d2 * d2) + d3 * d3) + d4 * d4
+        u = bmn[j]
+        u = v1 if v1 < u else u
+        u = v2 if v2 < u else u
+        u = v3 if v3 < u else u
+        bmn[j] = v4 if v4 < u else u
+        u = bmx[j]
+        u = v1 if v1 > u else u
+        u = v2 if v2 > u else u
+        u = v3 if v3 > u else u
+        bmx[j] = v4 if v4 > u else u
+        o = off[j]
+        f = iw[j]
+        t = np.floor(v1 * f) - o
+        t = t if t > 0.0 else 0.0
+        bf[rb + j] = int(t if t < top else top)
+        t = np.floor(v2 * f) - o
+        t = t if t > 0.0 else 0.0
+        bf[rb2 + j] = int(t if t < top else top)
+        t = np.floor(v3 * f) - o
+        t = t if t > 0.0 else 0.0
+        bf[rb3 + j] = int(t if t < top else top)
+        t = np.floor(v4 * f) - o
+        t = t if t > 0.0 else 0.0
+        bf[rb4 + j] = int(t if t < top else top)
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _one(xf, r, rb, j0, j1, shf, t1, t2, bmn, bmx, off, iw, top, bf):  # pragma: no cover
+    """:func:`_four` for one row."""
+    for j in range(j0, j1):
+        v = xf[r + j]
+        d = v - shf[j]
+        t1[j] += d
+        t2[j] += d * d
+        if v < bmn[j]:
+            bmn[j] = v
+        if v > bmx[j]:
+            bmx[j] = v
+        t = np.floor(v * iw[j]) - off[j]
+        t = t if t > 0.0 else 0.0
+        bf[rb + j] = int(t if t < top else top)
+
+
 @njit(cache=True, nogil=True)
 def _hist_scan(xf, rs, r0, r1, P, C, valid, has_valid, shift, sset, k0, iwa, n_bins, bins,
                cnt, s1, s2, mn, mx):  # pragma: no cover
@@ -247,6 +313,8 @@ def _hist_scan(xf, rs, r0, r1, P, C, valid, has_valid, shift, sset, k0, iwa, n_b
     okq = np.ones((4, P), np.bool_)        # sample-pose valid, for the samples at hand
     okall = np.ones(P, np.bool_)           # ... for all of them
     okj = np.empty(PC, np.bool_)
+    smn = np.empty(PC)                     # min and max before the run
+    smx = np.empty(PC)
     k = 0                                  # samples valid at every pose
     for i0 in range(r0, r1, _RUN):
         i1 = min(r1, i0 + _RUN)
@@ -255,6 +323,36 @@ def _hist_scan(xf, rs, r0, r1, P, C, valid, has_valid, shift, sset, k0, iwa, n_b
         for j in range(PC):
             t1[j] = 0.0
             t2[j] = 0.0
+        if not has_valid:
+            # optimistic: the whole run as if valid, then one check of the partials (a
+            # NaN or inf value leaves them non-finite); if it fails, the run again,
+            # sample-pose by sample-pose (min and max restored; bins all rewritten)
+            for j in range(PC):
+                smn[j] = bmn[j]
+                smx[j] = bmx[j]
+            i = i0
+            while i + 4 <= i1:
+                _four(xf, uint64(i) * urs, urs, uint64(i) * uPC, uPC, uint64(0), uPC, shf,
+                      t1, t2, bmn, bmx, off, iw, top, bf)
+                i += 4
+            while i < i1:
+                _one(xf, uint64(i) * urs, uint64(i) * uPC, uint64(0), uPC, shf, t1, t2,
+                     bmn, bmx, off, iw, top, bf)
+                i += 1
+            fine = True
+            for j in range(PC):
+                fine &= (t1[j] - t1[j] == 0.0) & (t2[j] - t2[j] == 0.0)
+            if fine:
+                k += i1 - i0
+                for j in range(PC):
+                    a1[j] += t1[j]
+                    a2[j] += t2[j]
+                continue
+            for j in range(PC):
+                bmn[j] = smn[j]
+                bmx[j] = smx[j]
+                t1[j] = 0.0
+                t2[j] = 0.0
         i = i0
         while i < i1:
             m = 4 if i + 4 <= i1 else 1
@@ -410,6 +508,16 @@ _UNIT = 2**15
 
 
 @njit(cache=True, nogil=True)
+def scan_rows(args, i0, i1):  # pragma: no cover
+    """:meth:`BlockScan.rows` for compiled callers: ``args`` from
+    :meth:`BlockScan.compiled_rows`, rows ``i0 .. i1`` (``i0`` a multiple of ``RUN``)."""
+    (xf, rs, P, C, valid, has_valid, shift, sset, k0, iw, W, bins, cnt, s1, s2, mn,
+     mx) = args
+    _hist_scan(xf, rs, i0, i1, P, C, valid, has_valid, shift, sset, k0, iw, W, bins, cnt,
+               s1, s2, mn, mx)
+
+
+@njit(cache=True, nogil=True)
 def _hist_norm(hi, lo, p, c, n_bins):  # pragma: no cover
     """Carry (pose ``p``, column ``c``)'s low counts into the high ones: ``lo < _UNIT``."""
     h = hi[p, c]
@@ -422,15 +530,40 @@ def _hist_norm(hi, lo, p, c, n_bins):  # pragma: no cover
 
 @njit(cache=True, nogil=True)
 def _count_rows(hf, bf, PC, p, i0, i1, C, S):  # pragma: no cover
-    """``hf[(p * C + c) * S + bf[i * PC + p * C + c]] += 1`` for ``i0 <= i < i1``."""
+    """``hf[(p * C + c) * S + bf[i * PC + p * C + c]] += 1`` for ``i0 <= i < i1``: eight
+    columns at a time (eight histograms in flight), then four, then one."""
     uPC = uint64(PC)
     uS = uint64(S)
+    C8 = uint64(C - C % 8)
     C4 = uint64(C - C % 4)
     r = uint64(i0) * uPC + uint64(p * C)
     h0 = uint64(p * C) * uS
+    if C == 8:                                  # the error columns: no column loop
+        for i in range(i0, i1):
+            hf[h0 + uint64(bf[r])] += 1
+            hf[h0 + uS + uint64(bf[r + uint64(1)])] += 1
+            hf[h0 + uint64(2) * uS + uint64(bf[r + uint64(2)])] += 1
+            hf[h0 + uint64(3) * uS + uint64(bf[r + uint64(3)])] += 1
+            hf[h0 + uint64(4) * uS + uint64(bf[r + uint64(4)])] += 1
+            hf[h0 + uint64(5) * uS + uint64(bf[r + uint64(5)])] += 1
+            hf[h0 + uint64(6) * uS + uint64(bf[r + uint64(6)])] += 1
+            hf[h0 + uint64(7) * uS + uint64(bf[r + uint64(7)])] += 1
+            r += uPC
+        return
     for i in range(i0, i1):
         h = h0
-        for c in range(uint64(0), C4, uint64(4)):
+        for c in range(uint64(0), C8, uint64(8)):
+            rr = r + c
+            hf[h + uint64(bf[rr])] += 1
+            hf[h + uS + uint64(bf[rr + uint64(1)])] += 1
+            hf[h + uint64(2) * uS + uint64(bf[rr + uint64(2)])] += 1
+            hf[h + uint64(3) * uS + uint64(bf[rr + uint64(3)])] += 1
+            hf[h + uint64(4) * uS + uint64(bf[rr + uint64(4)])] += 1
+            hf[h + uint64(5) * uS + uint64(bf[rr + uint64(5)])] += 1
+            hf[h + uint64(6) * uS + uint64(bf[rr + uint64(6)])] += 1
+            hf[h + uint64(7) * uS + uint64(bf[rr + uint64(7)])] += 1
+            h += uint64(8) * uS
+        for c in range(C8, C4, uint64(4)):
             rr = r + c
             hf[h + uint64(bf[rr])] += 1
             hf[h + uS + uint64(bf[rr + uint64(1)])] += 1
@@ -560,6 +693,15 @@ def _hist_count(bins, pcnt, W, hi, low, pending):  # pragma: no cover
                 _count_rows(lf, bf, PC, p, i0, min(n, i0 + _UNIT), C, S)
                 for c in range(C):
                     _hist_norm(hi, low, p, c, W)
+
+
+@njit(cache=True, nogil=True)
+def _hist_fit_count(xf, rs, bins, cnt, mn, mx, ex, k0, iw, has, wmin, wmax, n_bins, W, hi,
+                    low, tmp, pending):  # pragma: no cover
+    """:func:`_hist_fit` then :func:`_hist_count`, in one call."""
+    _hist_fit(xf, rs, bins, cnt, mn, mx, ex, k0, iw, has, wmin, wmax, n_bins, W, hi, low,
+              tmp)
+    _hist_count(bins, cnt, W, hi, low, pending)
 
 
 @njit(cache=True, nogil=True)
@@ -848,6 +990,25 @@ class BlockScan:
                        s.count, s.s1, s.s2, s.min, s.max)
         self._next = i1
 
+    def compiled_rows(self) -> tuple | None:
+        """For compiled callers that fill and scan the rows in one call: the first
+        argument of :func:`scan_rows` (histogram mode; None in exact mode, where rows need
+        nothing until :meth:`close`). The caller must scan every row once, in order, in
+        ranges that start at multiples of :data:`RUN`, and then call :meth:`rows_done`."""
+        st, s = self._stats, self._sum
+        if st.exact:
+            return None
+        h = self._h
+        return (self._xf, self._rs, st.n_poses, len(st.columns), self._valid,
+                self._has_valid, s.shift, self._sset, h.k0, h.iw, h.W, self._bins, s.count,
+                s.s1, s.s2, s.min, s.max)
+
+    def rows_done(self) -> None:
+        """All rows were scanned by a compiled caller (:meth:`compiled_rows`)."""
+        if self._next != 0:
+            raise ValueError("rows_done after rows() calls: use one or the other")
+        self._next = self._n
+
     def close(self) -> BlockSummary:
         """Finish the block (all rows scanned): count it, return its summary."""
         if self._next != self._n:
@@ -867,9 +1028,9 @@ class BlockScan:
                 rows[~ok] = np.inf
         elif n:
             h = self._h
-            _hist_fit(self._xf, self._rs, self._bins, s.count, s.min, s.max, h.ex, h.k0,
-                      h.iw, h.has, h.wmin, h.wmax, st.n_bins, h.W, h.hi, h.low, h.tmp)
-            _hist_count(self._bins, s.count, h.W, h.hi, h.low, h.pending)
+            _hist_fit_count(self._xf, self._rs, self._bins, s.count, s.min, s.max, h.ex,
+                            h.k0, h.iw, h.has, h.wmin, h.wmax, st.n_bins, h.W, h.hi, h.low,
+                            h.tmp, h.pending)
         self._next = -1                              # closed
         with st._lock:
             st._scanned += 1
@@ -1055,7 +1216,7 @@ class PoseStats:
         n = self._count
         nf = n.astype(np.float64)
         has = n > 0
-        with np.errstate(invalid="ignore", divide="ignore"):
+        with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
             s1 = self._s1 + self._c1
             s2 = self._s2 + self._c2
             mean = self._shift + s1 / nf[:, None]

@@ -23,7 +23,9 @@ from typing import Callable
 
 import numpy as np
 
-from . import __version__, lie, sampling
+from numba import njit
+
+from . import __version__, kernels, lie, sampling
 from .checks import evaluate_checks
 from .capability import Q_HIGH, Q_LOW, Q_MID, capability
 from .contributions import contributions, long_table as contrib_table, ranking, \
@@ -33,7 +35,7 @@ from .errors import InputError
 from .mechanisms import serial
 from .propagate import COLUMNS, SerialPropagator
 from .sources import build_sources
-from .stats import RUN as _CHUNK
+from .stats import RUN as _CHUNK, scan_rows
 from .trajectory import from_config as trajectory_from_config
 
 STATS = ("mean", "std", "min", "max", "p50", "p95", "p99")
@@ -211,13 +213,13 @@ def build_copula(cfg, params) -> sampling.GaussianCopula:
 
 # -- the block pipeline ----------------------------------------------------------------
 def _block(plan: Plan, b: int, start: int, stop: int, out: np.ndarray | None = None,
-           on_rows=None):
+           scan=None):
     """Sample and propagate one block: returns (x params, values (S, P, C)).
 
-    ``out`` (at least (S, P, C)) is filled when given (a recycled buffer).  The serial
-    exact and first-order models fill it in chunks of ``_CHUNK`` samples, calling
-    ``on_rows(i0, i1)`` after each (so that the statistics read them while they are in
-    cache); the others call ``on_rows(0, S)`` once at the end.
+    ``out`` (at least (S, P, C)) is filled when given (a recycled buffer).  ``scan`` (a
+    :class:`~screwerr.stats.BlockScan` of ``out``) gets the rows as they are filled: the
+    serial exact and first-order models fill them in chunks of ``_CHUNK`` samples, each
+    scanned while it is in cache; the others fill the whole block, then scan it.
     """
     params = plan.params
     n = stop - start
@@ -236,19 +238,71 @@ def _block(plan: Plan, b: int, start: int, stop: int, out: np.ndarray | None = N
     if plan.model == "both":
         prop.exact(delta, vals[:, :, :8])
         prop.linear(delta, vals[:, :, 8:])
+    elif plan.model == "linear" and prop.m:
+        _linear_block(prop, delta, vals, scan)
+        return x, vals
     elif plan.parallel:
-        (prop.exact if plan.model == "exact" else prop.linear)(delta, vals)
+        prop.exact(delta, vals)
     else:
         model = prop.exact if plan.model == "exact" else prop.linear
         for i0 in range(0, n, _CHUNK):
             i1 = min(n, i0 + _CHUNK)
             model(delta[i0:i1], vals[i0:i1])
-            if on_rows is not None:
-                on_rows(i0, i1)
+            if scan is not None:
+                scan.rows(i0, i1)
         return x, vals
-    if on_rows is not None:
-        on_rows(0, n)
+    if scan is not None:
+        scan.rows(0, n)
     return x, vals
+
+
+def _linear_block(prop, delta: np.ndarray, vals: np.ndarray, scan) -> None:
+    """The serial first-order model of a block in one compiled call (:func:`_linear_rows`):
+    the GIL is taken once per block, not once per chunk and kernel (each hand-over costs
+    tens of microseconds between two busy workers)."""
+    A, B = prop.linear_operands()
+    S, P = vals.shape[:2]
+    if A is None:                               # no merged factors: T = delta, A unused
+        T, A = delta, np.zeros((0, 0))
+    else:
+        T = prop._scratch("T", (S, A.shape[1]))
+    G = prop._scratch("G", (min(S, _CHUNK), P * 6))
+    args = scan.compiled_rows() if scan is not None else None
+    if args is None:
+        _linear_rows(delta, A, T, B, G, vals, _CHUNK)
+        if scan is not None:
+            scan.rows(0, S)
+        return
+    _linear_rows_scanned(delta, A, T, B, G, vals, _CHUNK, args)
+    scan.rows_done()
+
+
+@njit(cache=True, nogil=True)
+def _linear_rows(delta, A, T, B, G, vals, chunk):  # pragma: no cover
+    """``vals = finish(delta @ A @ B)`` (``A`` empty: ``T`` is ``delta``) in chunks of
+    ``chunk`` rows (G: a chunk's work space)."""
+    S, P = vals.shape[0], vals.shape[1]
+    if A.shape[0]:
+        np.dot(delta, A, T)
+    for i0 in range(0, S, chunk):
+        i1 = min(S, i0 + chunk)
+        g = G[:i1 - i0]
+        np.dot(T[i0:i1], B, g)
+        kernels.linear_finish(g.reshape(i1 - i0, P, 6), vals[i0:i1])
+
+
+@njit(cache=True, nogil=True)
+def _linear_rows_scanned(delta, A, T, B, G, vals, chunk, args):  # pragma: no cover
+    """:func:`_linear_rows`, each chunk scanned into the statistics while in cache."""
+    S, P = vals.shape[0], vals.shape[1]
+    if A.shape[0]:
+        np.dot(delta, A, T)
+    for i0 in range(0, S, chunk):
+        i1 = min(S, i0 + chunk)
+        g = G[:i1 - i0]
+        np.dot(T[i0:i1], B, g)
+        kernels.linear_finish(g.reshape(i1 - i0, P, 6), vals[i0:i1])
+        scan_rows(args, i0, i1)
 
 
 def iso9283_block(vals: np.ndarray, motions: int) -> np.ndarray:
@@ -332,7 +386,7 @@ def iterate_blocks(plan: Plan, workers: int = 1, on_block=None, blocks=None, sta
                 out.append(on_block(b, s, e, x, vals))
                 continue
             scan = stats.scanner(buf[:e - s], start=s)
-            x, vals = _block(plan, b, s, e, buf, on_rows=scan.rows)
+            x, vals = _block(plan, b, s, e, buf, scan=scan)
             summary = scan.close()
             out.append((summary, on_block(b, s, e, x, vals)))
         return out

@@ -410,8 +410,9 @@ class SlowPoseStats:
         has = cnt > 0
         nf = cnt.astype(np.float64)[:, None]
         d = k - self.shift
-        x1 = s1 + nf * d
-        x2 = (s2 + (2.0 * d) * s1) + (nf * d) * d
+        with np.errstate(over="ignore", invalid="ignore"):   # a square may overflow
+            x1 = s1 + nf * d
+            x2 = (s2 + (2.0 * d) * s1) + (nf * d) * d
         self.count += cnt
         for acc, comp, v in ((self.s1, self.c1, x1), (self.s2, self.c2, x2)):
             t = acc + v
@@ -438,7 +439,7 @@ class SlowPoseStats:
         n = self.count
         nf = n.astype(np.float64)
         out = {"count": n.copy()}
-        with np.errstate(invalid="ignore", divide="ignore"):
+        with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
             s1, s2 = self.s1 + self.c1, self.s2 + self.c2
             mean = self.shift + s1 / nf[:, None]
             std = np.sqrt(np.maximum(s2 - s1 * (s1 / nf[:, None]), 0.0) / (nf[:, None] - 1.0))
@@ -496,6 +497,13 @@ def _reference_case(kind, rng):
         valid[[350, 777], 2] = True               # ... and one with two values
         x[rng.random((n, P, C)) < 0.005] = np.nan
         x[rng.random((n, P, C)) < 0.002] = -np.inf
+    elif kind == "nan_inf_no_mask":               # the optimistic runs must fall back
+        x = z * np.array([1e-2, 3.0, 1e-5]) + np.array([0.3, -1.0, 2e-3])
+        x[rng.random((n, P, C)) < 0.002] = np.nan
+        x[rng.random((n, P, C)) < 0.001] = np.inf
+        x[rng.random((n, P, C)) < 0.001] = -np.inf
+        x[:, 3] = np.nan                          # a pose without values
+        x[5, 1, 1] = 1e200                        # finite, but its square overflows
     elif kind == "doublings":                     # later blocks overflow the grid, both sides
         g = np.repeat([1e-3, 1.0, 30.0, 1e3], sizes)[:, None, None]
         x = z * g
@@ -517,7 +525,7 @@ def _reference_case(kind, rng):
 
 
 @pytest.mark.parametrize("exact_limit", [10**12, 0])
-@pytest.mark.parametrize("kind", ["mask_nan_inf", "doublings", "tiny_offset",
+@pytest.mark.parametrize("kind", ["mask_nan_inf", "nan_inf_no_mask", "doublings", "tiny_offset",
                                   "signed_zeros_ties", "huge_blocks"])
 def test_bitwise_equal_to_the_slow_reference(kind, exact_limit):
     if kind == "huge_blocks" and exact_limit:

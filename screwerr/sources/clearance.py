@@ -16,6 +16,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from numba import njit
 
 from ..distributions import Dist
 from ..mechanisms.serial import SCREW
@@ -24,13 +25,23 @@ from .base import Param, Source, VirtualScrew
 PHI = Dist.from_band(0.0, 2.0 * math.pi, "uniform")
 
 
+@njit(cache=True, nogil=True)
+def _eccentricity(x, out):  # pragma: no cover
+    """``(hole, pin, phi)`` triples (S, 3k) -> ``e (cos phi, sin phi)`` pairs (S, 2k), with
+    ``e = max(hole - pin, 0) / 2`` (one compiled pass: no GIL per operation)."""
+    S, k = x.shape[0], x.shape[1] // 3
+    for s in range(S):
+        for j in range(k):
+            e = 0.5 * max(x[s, 3 * j] - x[s, 3 * j + 1], 0.0)
+            phi = x[s, 3 * j + 2]
+            out[s, 2 * j] = e * math.cos(phi)
+            out[s, 2 * j + 1] = e * math.sin(phi)
+
+
 class ClearanceSource(Source):
     def screw_coords(self, x: np.ndarray) -> np.ndarray:
-        hole, pin, phi = x[:, 0::3], x[:, 1::3], x[:, 2::3]
-        e = 0.5 * np.maximum(hole - pin, 0.0)
-        out = np.empty((x.shape[0], 2 * hole.shape[1]))
-        out[:, 0::2] = e * np.cos(phi)
-        out[:, 1::2] = e * np.sin(phi)
+        out = np.empty((x.shape[0], 2 * (x.shape[1] // 3)))
+        _eccentricity(np.ascontiguousarray(x, dtype=np.float64), out)
         return out
 
     def screw_moments(self) -> tuple[np.ndarray, np.ndarray]:
