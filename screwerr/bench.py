@@ -18,7 +18,10 @@ model, with and without statistics, against a per-sample loop of
 ``scipy.optimize.root`` on the same six closure equations (the script a user would
 write).
 
-Prints sample-poses/s and the ratio to the baseline, and writes ``bench.json`` and
+Every row is the median of ``--repeats`` timed runs (default 5; the baselines at most 3),
+with the spread in ``bench.json``: the machine is a shared VM whose speed drifts by
+10–30 % between seconds.  Prints sample-poses/s and the ratio to the baseline, and
+writes ``bench.json`` and
 ``bench.md`` into the output directory.  ``--only serial`` or ``--only delta`` runs one
 part.
 """
@@ -188,25 +191,35 @@ def _delta_baseline(plan, n_samples: int) -> float:
     return time.perf_counter() - t0
 
 
-def _delta_rows(tmp: Path, sizes, workers: int) -> tuple[list[dict], dict]:
+def _timed(fn, repeats: int) -> dict:
+    """Run ``fn()`` (returns seconds) ``repeats`` times: the median, and the spread."""
+    ts = sorted(fn() for _ in range(max(1, repeats)))
+    return {"seconds": float(np.median(ts)), "seconds_min": ts[0], "seconds_max": ts[-1],
+            "repeats": len(ts)}
+
+
+def _row(model: str, sample_poses: int, t: dict) -> dict:
+    return {"model": model, "sample_poses": sample_poses, **t,
+            "rate": sample_poses / t["seconds"]}
+
+
+def _delta_rows(tmp: Path, sizes, workers: int, repeats: int) -> tuple[list[dict], dict]:
     plan = _plan(tmp, 20, "exact", DELTA_CONFIG)
     P = plan.propagator.n_poses
     info = {"poses": P, "error_parameters": len(plan.params),
             "virtual_screws": plan.propagator.m}
     nb = 10
-    t = _delta_baseline(plan, nb)
-    base = nb * P / t
-    rows = [{"model": "scipy.optimize.root loop (baseline)", "sample_poses": nb * P,
-             "seconds": t, "rate": base}]
+    rows = [_row("scipy.optimize.root loop (baseline)", nb * P,
+                 _timed(lambda: _delta_baseline(plan, nb), min(repeats, 3)))]
+    base = rows[0]["rate"]
     for model in ("exact", "linear"):
         for sp in sizes:
             plan = _plan(tmp, sp // P, model, DELTA_CONFIG)
             _pipeline(_plan(tmp, 2048, model, DELTA_CONFIG), workers)
-            t = _pipeline(plan, workers)
-            rows.append({"model": model, "sample_poses": sp, "seconds": t, "rate": sp / t})
-        t = _pipeline(plan, workers, with_stats=False)
-        rows.append({"model": f"{model}, no statistics", "sample_poses": sizes[-1],
-                     "seconds": t, "rate": sizes[-1] / t})
+            rows.append(_row(model, sp, _timed(lambda: _pipeline(plan, workers), repeats)))
+        rows.append(_row(f"{model}, no statistics", sizes[-1],
+                         _timed(lambda: _pipeline(plan, workers, with_stats=False),
+                                repeats)))
     for r in rows:
         r["ratio_to_baseline"] = r["rate"] / base
     return rows, info
@@ -231,6 +244,8 @@ def main(argv=None) -> int:
     ap.add_argument("--quick", action="store_true", help="1e5 and 1e6 sample-poses only")
     ap.add_argument("--workers", type=int, default=os.cpu_count() or 1)
     ap.add_argument("--only", choices=("serial", "delta"), default=None)
+    ap.add_argument("--repeats", type=int, default=5,
+                    help="timed runs per row; the median is reported (default 5)")
     args = ap.parse_args(argv)
     from . import kernels
     from .study import versions
@@ -244,7 +259,7 @@ def main(argv=None) -> int:
     with tempfile.TemporaryDirectory() as td:
         tmp = Path(td)
         if args.only != "serial":
-            delta_rows, delta_info = _delta_rows(tmp, sizes, args.workers)
+            delta_rows, delta_info = _delta_rows(tmp, sizes, args.workers, args.repeats)
         if args.only == "delta":
             rows = []
         else:
@@ -262,7 +277,9 @@ def main(argv=None) -> int:
     out.mkdir(parents=True, exist_ok=True)
     (out / "bench.json").write_text(json.dumps(report, indent=2))
     lines = [f"# screwerr benchmark ({report['date']}, {args.workers} workers, "
-             f"{os.cpu_count()} CPUs)", ""]
+             f"{os.cpu_count()} CPUs)", "",
+             f"Each row: the median of {args.repeats} timed runs (bench.json has the "
+             "spread).", ""]
     if rows:
         lines += [f"Puma 560, {n_params} error parameters ({n_screws} virtual screws), "
                   f"{POSES} poses, float64, sampling and per-pose statistics included.", "",
@@ -298,20 +315,17 @@ def _serial_rows(tmp: Path, sizes, args):
     n_params = len(plan.params)
     n_screws = plan.propagator.m
     nb = 20
-    t = _baseline(plan, nb)
-    base = nb * POSES / t
-    rows.append({"model": "python loop (baseline)", "sample_poses": nb * POSES,
-                 "seconds": t, "rate": base})
+    rows.append(_row("python loop (baseline)", nb * POSES,
+                     _timed(lambda: _baseline(plan, nb), min(args.repeats, 3))))
     for model in ("exact", "linear"):
         for sp in sizes:
             plan = _plan(tmp, sp // POSES, model)
             _pipeline(_plan(tmp, 2048, model), args.workers)     # warm caches
-            t = _pipeline(plan, args.workers)
-            rows.append({"model": model, "sample_poses": sp, "seconds": t,
-                         "rate": sp / t})
-        t = _pipeline(plan, args.workers, with_stats=False)
-        rows.append({"model": f"{model}, no statistics", "sample_poses": sizes[-1],
-                     "seconds": t, "rate": sizes[-1] / t})
+            rows.append(_row(model, sp, _timed(lambda: _pipeline(plan, args.workers),
+                                               args.repeats)))
+        rows.append(_row(f"{model}, no statistics", sizes[-1],
+                         _timed(lambda: _pipeline(plan, args.workers, with_stats=False),
+                                args.repeats)))
     mem = {n: _memory(tmp, n) for n in ((2_000, 20_000) if args.quick
                                          else (10_000, 100_000))}
     return rows, n_params, n_screws, mem

@@ -330,3 +330,37 @@ def test_checks_read_the_first_order_columns_under_model_linear(tmp_path):
     for c in rec["checks"]:
         assert c["passed"] and "reason" not in c
         assert c["value"] == rec["trajectory_max"][c["column"] + "_lin"][c["stat"]]["value"]
+
+
+@pytest.mark.parametrize("config", ["puma560.yaml", "delta-seed003.yaml"])
+def test_the_compiled_first_order_block_is_the_propagator_s_model(tmp_path, config):
+    """The engine's one-call first-order block (merged factors, chunked, scanned) gives
+    the propagator's ``linear`` values to rounding, with and without merged factors, and
+    its statistics are those of the values it wrote."""
+    from screwerr.config import load_config
+    from screwerr.stats import PoseStats
+    import screwerr.study as study
+
+    plan = study.prepare(load_config(ROOT / "configs" / config), samples=3000,
+                         model="linear", out=tmp_path / "o")
+    prop = plan.propagator
+    for factors in (True, False):
+        if not factors:
+            prop._factors = None                  # the plain Jacobian product
+        st = PoseStats(prop.n_poses, plan.columns, n_samples_total=2048, exact_limit=0)
+        buf = np.empty((1024, prop.n_poses, len(plan.columns)))
+        scan = st.scanner(buf, start=1024)
+        x, vals = study._block(plan, 1, 1024, 2048, buf, scan=scan)
+        summary = scan.close()
+        delta = np.concatenate([s.screw_coords(x[:, sl]) for s, sl in
+                                zip(plan.sources, study._param_slices(plan))], axis=1)
+        ref = prop.linear(delta)
+        J = prop.jacobian_matrix
+        scale = (np.abs(delta) @ np.abs(J)).reshape(len(delta), prop.n_poses, 6)
+        comp = [0, 1, 2, 4, 5, 6]
+        assert (np.abs(vals[..., comp] - ref[..., comp])
+                <= 16 * np.finfo(float).eps * scale + 1e-300).all()
+        again = PoseStats(prop.n_poses, plan.columns, n_samples_total=2048, exact_limit=0)
+        s2 = again.scan(vals.copy(), start=1024)
+        for a, b in zip(summary[2:], s2[2:]):
+            assert a.tobytes() == b.tobytes()
