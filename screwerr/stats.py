@@ -418,12 +418,6 @@ def _hist_scan(xf, rs, r0, r1, P, C, valid, has_valid, shift, sset, k0, iwa, n_b
                         bf[bq + j] = b if g else N
                 i += m
                 continue
-            r2 = r + urs
-            r3 = r2 + urs
-            r4 = r3 + urs
-            rb2 = rb + uPC
-            rb3 = rb2 + uPC
-            rb4 = rb3 + uPC
             p = 0
             while p < P:
                 # -- the next run [p0, p) of poses valid at all four samples
@@ -435,63 +429,18 @@ def _hist_scan(xf, rs, r0, r1, P, C, valid, has_valid, shift, sset, k0, iwa, n_b
                         for q in range(4):
                             rq = r + uint64(q) * urs
                             bq = rb + uint64(q) * uPC
-                            g = okq[q, p]
-                            for c in range(p * C, (p + 1) * C):
-                                uc = uint64(c)
-                                if not g:
-                                    bf[bq + uc] = N
-                                    continue
-                                v = xf[rq + uc]
-                                d = v - shf[c]
-                                t1[c] += d
-                                t2[c] += d * d
-                                if v < bmn[c]:
-                                    bmn[c] = v
-                                if v > bmx[c]:
-                                    bmx[c] = v
-                                t = np.floor(v * iw[c]) - off[c]
-                                t = t if t > 0.0 else 0.0
-                                bf[bq + uc] = int(t if t < top else top)
+                            if okq[q, p]:
+                                _one(xf, rq, bq, uint64(p * C), uint64((p + 1) * C), shf, t1,
+                                     t2, bmn, bmx, off, iw, top, bf)
+                            else:
+                                for c in range(p * C, (p + 1) * C):
+                                    bf[bq + uint64(c)] = N
                         p += 1
                     p0 = p
                     while p < P and okall[p]:
                         p += 1
-                for j in range(uint64(p0 * C), uint64(p * C)):
-                    v1 = xf[r + j]
-                    v2 = xf[r2 + j]
-                    v3 = xf[r3 + j]
-                    v4 = xf[r4 + j]
-                    sh = shf[j]
-                    d1 = v1 - sh
-                    d2 = v2 - sh
-                    d3 = v3 - sh
-                    d4 = v4 - sh
-                    t1[j] = (((t1[j] + d1) + d2) + d3) + d4
-                    t2[j] = (((t2[j] + d1 * d1) + d2 * d2) + d3 * d3) + d4 * d4
-                    u = bmn[j]
-                    u = v1 if v1 < u else u
-                    u = v2 if v2 < u else u
-                    u = v3 if v3 < u else u
-                    bmn[j] = v4 if v4 < u else u
-                    u = bmx[j]
-                    u = v1 if v1 > u else u
-                    u = v2 if v2 > u else u
-                    u = v3 if v3 > u else u
-                    bmx[j] = v4 if v4 > u else u
-                    o = off[j]
-                    f = iw[j]
-                    t = np.floor(v1 * f) - o
-                    t = t if t > 0.0 else 0.0
-                    bf[rb + j] = int(t if t < top else top)
-                    t = np.floor(v2 * f) - o
-                    t = t if t > 0.0 else 0.0
-                    bf[rb2 + j] = int(t if t < top else top)
-                    t = np.floor(v3 * f) - o
-                    t = t if t > 0.0 else 0.0
-                    bf[rb3 + j] = int(t if t < top else top)
-                    t = np.floor(v4 * f) - o
-                    t = t if t > 0.0 else 0.0
-                    bf[rb4 + j] = int(t if t < top else top)
+                _four(xf, r, urs, rb, uPC, uint64(p0 * C), uint64(p * C), shf, t1, t2, bmn,
+                      bmx, off, iw, top, bf)
             i += 4
         for j in range(PC):
             a1[j] += t1[j]
@@ -528,49 +477,39 @@ def _hist_norm(hi, lo, p, c, n_bins):  # pragma: no cover
         u[b] = v & (_UNIT - 1)
 
 
+@njit(cache=True, nogil=True, inline="always")
+def _count8(hf, bf, h, r, uS):  # pragma: no cover
+    """Eight increments: histograms ``h + k * uS`` at the bins ``bf[r + k]``, k < 8."""
+    hf[h + uint64(bf[r])] += 1
+    hf[h + uS + uint64(bf[r + uint64(1)])] += 1
+    hf[h + uint64(2) * uS + uint64(bf[r + uint64(2)])] += 1
+    hf[h + uint64(3) * uS + uint64(bf[r + uint64(3)])] += 1
+    hf[h + uint64(4) * uS + uint64(bf[r + uint64(4)])] += 1
+    hf[h + uint64(5) * uS + uint64(bf[r + uint64(5)])] += 1
+    hf[h + uint64(6) * uS + uint64(bf[r + uint64(6)])] += 1
+    hf[h + uint64(7) * uS + uint64(bf[r + uint64(7)])] += 1
+
+
 @njit(cache=True, nogil=True)
 def _count_rows(hf, bf, PC, p, i0, i1, C, S):  # pragma: no cover
     """``hf[(p * C + c) * S + bf[i * PC + p * C + c]] += 1`` for ``i0 <= i < i1``: eight
-    columns at a time (eight histograms in flight), then four, then one."""
+    columns at a time (eight histograms in flight), then one by one."""
     uPC = uint64(PC)
     uS = uint64(S)
     C8 = uint64(C - C % 8)
-    C4 = uint64(C - C % 4)
     r = uint64(i0) * uPC + uint64(p * C)
     h0 = uint64(p * C) * uS
     if C == 8:                                  # the error columns: no column loop
         for i in range(i0, i1):
-            hf[h0 + uint64(bf[r])] += 1
-            hf[h0 + uS + uint64(bf[r + uint64(1)])] += 1
-            hf[h0 + uint64(2) * uS + uint64(bf[r + uint64(2)])] += 1
-            hf[h0 + uint64(3) * uS + uint64(bf[r + uint64(3)])] += 1
-            hf[h0 + uint64(4) * uS + uint64(bf[r + uint64(4)])] += 1
-            hf[h0 + uint64(5) * uS + uint64(bf[r + uint64(5)])] += 1
-            hf[h0 + uint64(6) * uS + uint64(bf[r + uint64(6)])] += 1
-            hf[h0 + uint64(7) * uS + uint64(bf[r + uint64(7)])] += 1
+            _count8(hf, bf, h0, r, uS)
             r += uPC
         return
     for i in range(i0, i1):
         h = h0
         for c in range(uint64(0), C8, uint64(8)):
-            rr = r + c
-            hf[h + uint64(bf[rr])] += 1
-            hf[h + uS + uint64(bf[rr + uint64(1)])] += 1
-            hf[h + uint64(2) * uS + uint64(bf[rr + uint64(2)])] += 1
-            hf[h + uint64(3) * uS + uint64(bf[rr + uint64(3)])] += 1
-            hf[h + uint64(4) * uS + uint64(bf[rr + uint64(4)])] += 1
-            hf[h + uint64(5) * uS + uint64(bf[rr + uint64(5)])] += 1
-            hf[h + uint64(6) * uS + uint64(bf[rr + uint64(6)])] += 1
-            hf[h + uint64(7) * uS + uint64(bf[rr + uint64(7)])] += 1
+            _count8(hf, bf, h, r + c, uS)
             h += uint64(8) * uS
-        for c in range(C8, C4, uint64(4)):
-            rr = r + c
-            hf[h + uint64(bf[rr])] += 1
-            hf[h + uS + uint64(bf[rr + uint64(1)])] += 1
-            hf[h + uint64(2) * uS + uint64(bf[rr + uint64(2)])] += 1
-            hf[h + uint64(3) * uS + uint64(bf[rr + uint64(3)])] += 1
-            h += uint64(4) * uS
-        for c in range(C4, uint64(C)):
+        for c in range(C8, uint64(C)):
             hf[h + uint64(bf[r + c])] += 1
             h += uS
         r += uPC

@@ -277,31 +277,32 @@ def _linear_block(prop, delta: np.ndarray, vals: np.ndarray, scan) -> None:
     scan.rows_done()
 
 
+@njit(cache=True, nogil=True, inline="always")
+def _linear_chunk(T, B, G, vals, i0, i1):  # pragma: no cover
+    """Rows ``i0 .. i1`` of ``vals = finish(T @ B)`` (G: a chunk's work space)."""
+    g = G[:i1 - i0]
+    np.dot(T[i0:i1], B, g)
+    kernels.linear_finish(g.reshape(i1 - i0, vals.shape[1], 6), vals[i0:i1])
+
+
 @njit(cache=True, nogil=True)
 def _linear_rows(delta, A, T, B, G, vals, chunk):  # pragma: no cover
     """``vals = finish(delta @ A @ B)`` (``A`` empty: ``T`` is ``delta``) in chunks of
-    ``chunk`` rows (G: a chunk's work space)."""
-    S, P = vals.shape[0], vals.shape[1]
+    ``chunk`` rows."""
     if A.shape[0]:
         np.dot(delta, A, T)
-    for i0 in range(0, S, chunk):
-        i1 = min(S, i0 + chunk)
-        g = G[:i1 - i0]
-        np.dot(T[i0:i1], B, g)
-        kernels.linear_finish(g.reshape(i1 - i0, P, 6), vals[i0:i1])
+    for i0 in range(0, vals.shape[0], chunk):
+        _linear_chunk(T, B, G, vals, i0, min(vals.shape[0], i0 + chunk))
 
 
 @njit(cache=True, nogil=True)
 def _linear_rows_scanned(delta, A, T, B, G, vals, chunk, args):  # pragma: no cover
     """:func:`_linear_rows`, each chunk scanned into the statistics while in cache."""
-    S, P = vals.shape[0], vals.shape[1]
     if A.shape[0]:
         np.dot(delta, A, T)
-    for i0 in range(0, S, chunk):
-        i1 = min(S, i0 + chunk)
-        g = G[:i1 - i0]
-        np.dot(T[i0:i1], B, g)
-        kernels.linear_finish(g.reshape(i1 - i0, P, 6), vals[i0:i1])
+    for i0 in range(0, vals.shape[0], chunk):
+        i1 = min(vals.shape[0], i0 + chunk)
+        _linear_chunk(T, B, G, vals, i0, i1)
         scan_rows(args, i0, i1)
 
 
