@@ -6,7 +6,8 @@ by the engine (only the last block may be shorter). Each block goes through two 
 
 - :meth:`PoseStats.scan` (any thread, blocks in any order, concurrently): the block's
   own moments, min and max (a :class:`BlockSummary`, no samples kept) and, in histogram
-  mode, its values counted into histograms of the calling thread;
+  mode, its values counted into one of the histogram sets (one per scan running at the
+  same time);
 - :meth:`PoseStats.fold` (one thread, strictly in block order): the block summary added
   to the running moments, min and max.
 
@@ -14,7 +15,7 @@ by the engine (only the last block may be shorter). Each block goes through two 
 returns, for every column ``c``, the arrays ``c_mean``, ``c_std`` (``ddof=1``), ``c_min``,
 ``c_max``, ``c_p50``, ``c_p95``, ``c_p99`` of shape ``(n_poses,)`` and ``count``. Every
 number depends only on the blocks and their order, never on which thread scanned which
-block: the moments are folded in block order, and the histograms of the threads are
+block: the moments are folded in block order, and the histogram sets are
 integer counts on one lattice, merged exactly.
 
 Validity
@@ -48,12 +49,13 @@ Quantiles (``p50``, ``p95``, ``p99``)
     ``floor(hi 2**-e) - floor(lo 2**-e) <= n_bins - 1`` (and ``e`` at least
     ``exponent(max |x|) - 40`` and ``-1000``), so the histogram of the final result has
     the exponent of the pose's full range ``[min, max]``, its window starting at the key
-    of ``min``, whatever the block order. Each thread keeps its own histograms: a window
-    at the exponent of the range that thread has seen, centred on it, moved or coarsened
-    (counts re-keyed) when a block leaves it; they are re-keyed to the final grid and
-    added when a result is asked for. The memory is ``n_poses * n_columns * n_bins``
-    counters per scanning thread (windows of ``2 n_bins`` keys), whatever the number of
-    samples. (Each block is read
+    of ``min``, whatever the block order. Each scan running at the same time counts into
+    a histogram set of its own: per (pose, column) a window at the exponent of the range
+    that set has seen, centred on it, moved or coarsened (counts re-keyed) when a block
+    leaves it; the sets are re-keyed to the final grid and added when a result is asked
+    for. The memory is ``2 * n_poses * n_columns * n_bins`` counters (windows of
+    ``2 n_bins`` keys) per concurrent scan (a worker thread), whatever the number of
+    samples or threads over time. (Each block is read
     once for the sums, min, max and bin indexes together, and its bin indexes are then
     counted pose by pose, one pose's histograms in cache.) A quantile is estimated like
     numpy's linear method: the two order statistics around the virtual index
@@ -549,7 +551,7 @@ def _rekey(key, de):  # pragma: no cover
 @njit(cache=True, nogil=True)
 def _hist_fit(xf, rs, bins, cnt, mn, mx, ex, k0, iw, has, wmin, wmax, n_bins, W, hi, low,
               tmp):  # pragma: no cover
-    """Fit this thread's windows (``W`` keys) to a block with bin indexes ``bins``.
+    """Fit a histogram set's windows (``W`` keys) to a block with bin indexes ``bins``.
 
     Per (pose, column) with valid values in the block (range ``[mn, mx]``): a first window,
     or, when the block leaves the window, the window of the range seen so far (the
@@ -662,9 +664,9 @@ def _final_grid(vmin, vmax, count, n_bins, ef, kf):  # pragma: no cover
 @njit(cache=True, nogil=True)
 def _merge_counts(out, ef, kf, count, ex, k0, iw, has, wmin, wmax, hi, low
                   ):  # pragma: no cover
-    """Add one thread's histograms, re-keyed to the final grid (exponents ``ef``, first
+    """Add one histogram set, re-keyed to the final grid (exponents ``ef``, first
     keys ``kf``), into ``out`` (C, P, n_bins), for the poses with ``count > 0``. Only the
-    bins of the range the thread has seen can hold counts. Keys are integers below 2**53
+    bins of the range the set has seen can hold counts. Keys are integers below 2**53
     in magnitude, so the re-keying ``floor(key / 2**de)`` is an arithmetic shift."""
     C, P, N = out.shape
     for p in range(P):
@@ -859,9 +861,9 @@ class BlockSummary(NamedTuple):
 
 
 class _Counts:
-    """One scanning thread's histograms (histogram mode): per (pose, column) a window of
-    ``W = 2 n_bins`` keys at exponent ``ex`` (``iw = 2**-ex``) from key ``k0``, the range
-    this thread has seen, and the counts ``hi * _UNIT + low`` (rows padded: bin ``W`` is a
+    """One histogram set (histogram mode), held by one block scan at a time: per (pose,
+    column) a window of ``W = 2 n_bins`` keys at exponent ``ex`` (``iw = 2**-ex``) from
+    key ``k0``, the range this set has seen, and the counts ``hi * _UNIT + low`` (rows padded: bin ``W`` is a
     dump for the invalid values, and the row stride is an odd number of cache lines so
     that the histograms of one pose do not share cache sets). The range needs at most
     ``n_bins`` of the keys, so a window is moved only when the range grows by about half."""
@@ -911,7 +913,7 @@ class BlockScan:
             if self._xf is None:
                 raise ValueError("the block's sample rows must be contiguous (a C-contiguous "
                                  "array or a pose slice of one)")
-            self._h = h = stats._thread_counts()
+            self._h = h = stats._checkout()
             self._bins = h.room(n)
 
     def rows(self, i0: int, i1: int) -> None:
@@ -973,6 +975,8 @@ class BlockScan:
         self._next = -1                              # closed
         with st._lock:
             st._scanned += 1
+        if not st.exact:
+            st._checkin(self._h)
         return s
 
 
@@ -992,7 +996,7 @@ class PoseStats:
         Exact quantiles while ``n_samples_total * n_poses <= exact_limit`` (memory
         ``8 * n_samples_total * n_poses * n_columns`` bytes), histograms above.
     n_bins : int
-        Bins per (pose, column) histogram, at least 2. Memory per scanning thread
+        Bins per (pose, column) histogram, at least 2. Memory per concurrent scan
         ``8 * n_poses * n_columns * n_bins`` bytes (12 if more than 2**31 - 1 samples),
         plus 2 bytes per value of the largest block it scans (the block's bin indexes; 4
         if ``n_bins >= 32767``), and ``8 * n_poses * n_columns * n_bins`` for a result.
@@ -1042,7 +1046,8 @@ class PoseStats:
         else:
             self._hi_dtype = (np.uint16 if n_samples_total < 2**31 - 1 else
                               np.uint32 if n_samples_total < 2**47 else np.uint64)
-            self._threads: dict[int, _Counts] = {}
+            self._counts: list[_Counts] = []     # every histogram set made
+            self._idle: list[_Counts] = []       # ... and those no scan holds now
 
     # -- feeding ------------------------------------------------------------------------
     @property
@@ -1083,7 +1088,7 @@ class PoseStats:
     def scan(self, block: np.ndarray, valid: np.ndarray | None = None, *,
              start: int) -> BlockSummary:
         """Scan one whole block (see :meth:`scanner`): its summary for :meth:`fold`, and
-        (histogram mode) its values counted into this thread's histograms (exact mode:
+        (histogram mode) its values counted into a histogram set (exact mode:
         stored at their rows). Thread-safe for distinct blocks."""
         block = np.asarray(block, dtype=np.float64)
         if block.ndim == 3 and _rows_view(block)[0] is None:
@@ -1092,14 +1097,20 @@ class PoseStats:
         sc.rows(0, block.shape[0])
         return sc.close()
 
-    def _thread_counts(self) -> _Counts:
-        key = threading.get_ident()
-        counts = self._threads.get(key)
-        if counts is None:
-            with self._lock:
-                counts = self._threads[key] = _Counts(self.n_poses, len(self.columns),
-                                                      self.n_bins, self._hi_dtype)
+    def _checkout(self) -> _Counts:
+        """A histogram set for one block scan: an idle one, or a new one (there are as
+        many as scans ever ran at once, whatever the threads)."""
+        with self._lock:
+            if self._idle:
+                return self._idle.pop()
+        counts = _Counts(self.n_poses, len(self.columns), self.n_bins, self._hi_dtype)
+        with self._lock:
+            self._counts.append(counts)
         return counts
+
+    def _checkin(self, counts: _Counts) -> None:
+        with self._lock:
+            self._idle.append(counts)
 
     def fold(self, summary: BlockSummary) -> None:
         """Fold a block summary from :meth:`scan` into the moments, min and max; blocks
@@ -1129,7 +1140,7 @@ class PoseStats:
         _final_grid(self._min, self._max, self._count, N, ef, kf)
         big = self.n_samples_total >= 2**31 - 1
         counts = np.zeros((C, P, N), np.int64 if big else np.int32)
-        for h in list(self._threads.values()):
+        for h in list(self._counts):
             _merge_counts(counts, ef, kf, self._count, h.ex, h.k0, h.iw, h.has, h.wmin,
                           h.wmax, h.hi, h.low)
         w = np.ldexp(1.0, ef)

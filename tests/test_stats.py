@@ -234,9 +234,9 @@ def test_histogram_memory_does_not_grow_with_the_sample_count():
     for s in (small, big):
         s.update(block)
         assert s._grid()[0].shape == (3, 5, 4096)          # (columns, poses, bins)
-        (counts,) = s._threads.values()                 # one scanning thread
+        (counts,) = s._counts                           # one scan at a time: one set
         assert counts.hi.shape[:2] == counts.low.shape[:2] == (5, 3)
-    assert small._threads.popitem()[1].low.shape == big._threads.popitem()[1].low.shape
+    assert small._counts[0].low.shape == big._counts[0].low.shape
     assert not hasattr(big, "_store")
     exact = PoseStats(5, COLS, n_samples_total=1000)
     assert exact.exact and exact._store.shape == (1000, 5, 3)
@@ -327,7 +327,7 @@ def test_scans_on_any_threads_in_any_order_are_bitwise_one_sequential_update():
             for k in range(len(edges) - 1):
                 many.fold(summaries[k])
             if not many.exact:
-                assert len(many._threads) == workers
+                assert len(many._counts) <= workers       # one set per concurrent scan
             got = many.result()
             for key in ref:
                 assert got[key].tobytes() == ref[key].tobytes(), (limit, workers, key)
@@ -620,3 +620,27 @@ def test_scanner_misuse_is_refused():
         s.scanner(np.zeros((8, 3, 3)), start=0)
     with pytest.raises(ValueError, match="more than n_samples_total"):
         s.scanner(block, start=4000)
+
+
+def test_histogram_sets_are_as_many_as_concurrent_scans_not_threads():
+    """Rounds of new worker threads (``samples: auto``) reuse the idle histogram sets:
+    the memory stays that of the scans running at once."""
+    import threading
+
+    blocks = np.random.default_rng(2).standard_normal((20, 256, 3, 3))
+    s = PoseStats(3, COLS, n_samples_total=20 * 256, exact_limit=0)
+    summaries = {}
+
+    def work(k):
+        summaries[k] = s.scan(blocks[k], start=k * 256)
+
+    for rnd in range(10):                        # ten rounds of two fresh threads
+        ts = [threading.Thread(target=work, args=(k,)) for k in (2 * rnd, 2 * rnd + 1)]
+        for t in ts:
+            t.start()
+        for t in ts:
+            t.join()
+        for k in (2 * rnd, 2 * rnd + 1):
+            s.fold(summaries.pop(k))
+    assert 1 <= len(s._counts) <= 2
+    assert s.result()["count"].tolist() == [20 * 256] * 3
