@@ -34,7 +34,7 @@ from .worstcase import worst_case
 from .errors import InputError
 from .mechanisms import serial
 from .propagate import COLUMNS, SerialPropagator
-from .sources import build_sources
+from .sources import ScrewMap, build_sources
 from .stats import RUN as _CHUNK, scan_rows
 from .trajectory import from_config as trajectory_from_config
 
@@ -84,6 +84,13 @@ class Plan:
         if getattr(self, "_table", None) is None:
             self._table = sampling.ParamTable([p.dist for p in self.params])
         return self._table
+
+    @property
+    def screw_map(self) -> ScrewMap:
+        """Sampled parameters -> screw magnitudes of all sources (built once)."""
+        if getattr(self, "_screw_map", None) is None:
+            self._screw_map = ScrewMap(self.sources)
+        return self._screw_map
 
     def primary(self, column: str) -> str:
         """The column that carries ``column`` in this run: its first-order ``_lin`` twin
@@ -228,10 +235,9 @@ def _block(plan: Plan, b: int, start: int, stop: int, out: np.ndarray | None = N
     x = plan.param_table.ppf(u)
     if plan.nested is not None:
         _unit_values(plan, x, start, stop)
-    delta = np.concatenate([src.screw_coords(x[:, sl]) for src, sl in
-                            zip(plan.sources, _param_slices(plan))], axis=1) \
-        if params else np.zeros((n, 0))
     prop = plan.propagator
+    delta = plan.screw_map(x, prop._scratch("delta", (n, prop.m))) if params else \
+        np.zeros((n, 0))
     if out is None:
         out = np.empty((n, prop.n_poses, len(plan.columns)))
     vals = out[:n]

@@ -235,8 +235,11 @@ def test_se3_exp_log_round_trip(xi):
 @given(transforms, transforms)
 def test_adjoint_is_a_homomorphism(T1, T2):
     lhs = lie.adjoint(lie.compose(T1, T2))
-    rhs = lie.adjoint(T1) @ lie.adjoint(T2)
-    _close(lhs, rhs, rel=1e-14)
+    A1, A2 = lie.adjoint(T1), lie.adjoint(T2)
+    rhs = A1 @ A2
+    # the rounding scale of a product is |A1| |A2|: the composed translation p1 + R1 p2
+    # may cancel far below the size of its terms (two half turns about one axis)
+    _close(lhs, rhs, rel=1e-14, scale=max(1.0, float((np.abs(A1) @ np.abs(A2)).max())))
 
 
 @HYP

@@ -706,3 +706,10 @@ def test_a_limb_with_two_actuators_is_not_a_distance_limb():
     b.goto(b.current @ lie.trans_z(300.0))
     b.spherical("s2")
     assert b.build(lie.trans(100.0, 0.0, 300.0)).distance_form()["R"] == 0
+
+
+def test_screw_map_is_the_concatenated_screw_coordinates_with_ball_clearance(tmp_path):
+    plan = _plan(tmp_path, CONFIGS["delta"])          # ball and pin clearance, structural
+    x, ref = _sample_delta(plan, 300)
+    assert any(type(s).__name__ == "BallClearanceSource" for s in plan.sources)
+    assert plan.screw_map(x).tobytes() == ref.tobytes()

@@ -435,3 +435,19 @@ def test_screws_that_act_alike_are_merged_without_changing_the_first_order_model
     A2, B2 = _merged(np.vstack([J, off, 3.0 * J[0]]))
     assert B2.shape[0] == B.shape[0] + 1
     assert A2[-1].nonzero()[0].tolist() == [0] and A2[-1, 0] == pytest.approx(3.0)
+
+
+def test_screw_map_is_the_concatenated_screw_coordinates():
+    """The engine's one-pass map (identity sources gathered, the others into their own
+    columns) equals each source's ``screw_coords`` side by side."""
+    from screwerr.sources import ScrewMap
+
+    chain = puma_dh()
+    srcs = _mixed(chain)
+    x = sample(srcs, 50)
+    ref = delta_of(srcs, x)
+    got = ScrewMap(srcs)(x)
+    assert got.tobytes() == ref.tobytes()
+    out = np.full((50, ref.shape[1] + 3), np.nan)[:, 1:-2]   # a strided destination
+    ScrewMap(srcs)(x, out)
+    assert np.array_equal(out, ref)

@@ -13,6 +13,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
+from numba import njit
 
 from ..distributions import Dist
 from ..mechanisms.serial import Slot
@@ -46,12 +47,16 @@ class Source:
     params: list[Param] = field(default_factory=list)
     screws: list[VirtualScrew] = field(default_factory=list)
 
-    def screw_coords(self, x: np.ndarray) -> np.ndarray:
-        """Sampled params (S, n_params) -> screw magnitudes (S, n_screws).
+    def screw_coords(self, x: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
+        """Sampled params (S, n_params) -> screw magnitudes (S, n_screws), into ``out``
+        when given.
 
         The default is the identity: parameter j drives screw j.
         """
-        return x
+        if out is None:
+            return x
+        out[...] = x
+        return out
 
     def screw_moments(self) -> tuple[np.ndarray, np.ndarray]:
         """Mean and variance of every screw magnitude, (n_screws,) each (independent)."""
@@ -93,6 +98,49 @@ def build_sources(tolerances, chain) -> list[Source]:
     sources = [makers[t.source](t, i, chain, _label(t, i, t.source))
                for i, t in enumerate(tolerances)]
     return finish(sources, tolerances)
+
+
+class ScrewMap:
+    """All sources' screw magnitudes from the sampled parameters: ``(S, n_params)`` ->
+    ``(S, m)``, columns in source order. The identity sources are copied in one compiled
+    gather and the others write into their own columns: one call per source that is not
+    the identity, and no concatenation (every numpy copy is a GIL hand-over between the
+    worker threads)."""
+
+    def __init__(self, sources: list[Source]) -> None:
+        self.m = sum(len(s.screws) for s in sources)
+        xi: list[int] = []
+        di: list[int] = []
+        self._custom = []
+        p = d = 0
+        for src in sources:
+            n_p, n_s = len(src.params), len(src.screws)
+            if type(src).screw_coords is Source.screw_coords:
+                xi += range(p, p + n_p)
+                di += range(d, d + n_s)
+            else:
+                self._custom.append((src, slice(p, p + n_p), slice(d, d + n_s)))
+            p, d = p + n_p, d + n_s
+        self.n_params = p
+        self._xi = np.array(xi, np.int64)
+        self._di = np.array(di, np.int64)
+
+    def __call__(self, x: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
+        if out is None:
+            out = np.empty((x.shape[0], self.m))
+        if self._xi.size:
+            _gather(x, self._xi, out, self._di)
+        for src, ps, ds in self._custom:
+            src.screw_coords(x[:, ps], out=out[:, ds])
+        return out
+
+
+@njit(cache=True, nogil=True)
+def _gather(x, xi, out, di):  # pragma: no cover
+    """``out[:, di] = x[:, xi]``."""
+    for s in range(x.shape[0]):
+        for k in range(xi.shape[0]):
+            out[s, di[k]] = x[s, xi[k]]
 
 
 def finish(sources: list[Source], tolerances) -> list[Source]:

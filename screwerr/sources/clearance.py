@@ -39,9 +39,10 @@ def _eccentricity(x, out):  # pragma: no cover
 
 
 class ClearanceSource(Source):
-    def screw_coords(self, x: np.ndarray) -> np.ndarray:
-        out = np.empty((x.shape[0], 2 * (x.shape[1] // 3)))
-        _eccentricity(np.ascontiguousarray(x, dtype=np.float64), out)
+    def screw_coords(self, x: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
+        if out is None:
+            out = np.empty((x.shape[0], 2 * (x.shape[1] // 3)))
+        _eccentricity(x if x.dtype == np.float64 else x.astype(np.float64), out)
         return out
 
     def screw_moments(self) -> tuple[np.ndarray, np.ndarray]:

@@ -53,12 +53,13 @@ class BallClearanceSource(Source):
     def _per(self) -> int:
         return 2 if self.contact else 3
 
-    def screw_coords(self, x: np.ndarray) -> np.ndarray:
+    def screw_coords(self, x: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
         k = self._per()
         z, phi = x[:, 0::k], x[:, 1::k]
         r = self.radii[None, :] * (np.ones_like(z) if self.contact else np.cbrt(x[:, 2::k]))
         rho = np.sqrt(np.maximum(1.0 - z * z, 0.0))
-        out = np.empty((x.shape[0], 3 * z.shape[1]))
+        if out is None:
+            out = np.empty((x.shape[0], 3 * z.shape[1]))
         out[:, 0::3] = r * rho * np.cos(phi)
         out[:, 1::3] = r * rho * np.sin(phi)
         out[:, 2::3] = r * z
