@@ -55,6 +55,24 @@ def uniforms(seed: int, method: str, block_index: int, n: int, d: int,
     return np.clip(u, _TINY, 1.0 - _TINY)
 
 
+def draw(seed: int, method: str, block_index: int, n: int, table: "ParamTable",
+         copula: "GaussianCopula", block: int = BLOCK) -> np.ndarray:
+    """Parameters of one block, ``table.ppf(copula.apply(uniforms(...)))``: (n, d).
+
+    For independent ``random`` sampling the uniforms are drawn and transformed in one
+    compiled call (numba's binding of the same PCG64 stream: bit for bit the same
+    numbers), so a worker thread takes the GIL once for its block's parameters.
+    """
+    d = len(table.kinds)
+    if method != "random" or copula.groups or d == 0 or n == 0:
+        return table.ppf(copula.apply(uniforms(seed, method, block_index, n, d, block=block)))
+    rng = np.random.Generator(np.random.PCG64(
+        np.random.SeedSequence(seed, spawn_key=(block_index,))))
+    out = np.empty((n, d))
+    _random_ppf(rng, n, d, table.kinds, table.prm, out)
+    return out
+
+
 UNIT_STREAMS = 2**40      # spawn keys of the per-unit streams (nested sampling)
 
 
@@ -186,6 +204,16 @@ def _ppf_table(u, kinds, prm, out):
                     else:
                         v = a + h - h * math.sqrt(2.0 * (1.0 - x))
                 out[i, j] = v
+
+
+@nb.njit(cache=True, nogil=True)
+def _random_ppf(rng, n, d, kinds, prm, out):
+    """:func:`uniforms` (``random``) then :func:`_ppf_table`, in one call."""
+    u = rng.random((n, d))
+    for i in range(n):
+        for j in range(d):
+            u[i, j] = min(max(u[i, j], _TINY), 1.0 - _TINY)
+    _ppf_table(u, kinds, prm, out)
 
 
 class ParamTable:

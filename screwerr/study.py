@@ -230,9 +230,8 @@ def _block(plan: Plan, b: int, start: int, stop: int, out: np.ndarray | None = N
     """
     params = plan.params
     n = stop - start
-    u = plan.copula.apply(sampling.uniforms(plan.seed, plan.method, b, n, len(params),
-                                            block=plan.block_size))
-    x = plan.param_table.ppf(u)
+    x = sampling.draw(plan.seed, plan.method, b, n, plan.param_table, plan.copula,
+                      block=plan.block_size)
     if plan.nested is not None:
         _unit_values(plan, x, start, stop)
     prop = plan.propagator

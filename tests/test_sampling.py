@@ -96,3 +96,21 @@ def test_vectorised_normal_quantile_is_bitwise_the_scalar_one():
     scalar(p, a)
     _ndtri_into(p, b, np.empty(p.size, np.int64))
     assert a.tobytes() == b.tobytes()
+
+
+@pytest.mark.parametrize("method", ["random", "lhs", "sobol"])
+def test_draw_is_the_inverse_cdf_of_the_block_uniforms(method):
+    """The one-call draw (random: numba's binding of the same PCG64 stream) is bit for
+    bit the uniforms of the block through the compiled inverse CDFs."""
+    dists = [Dist.normal(0.1, 0.02), Dist.from_band(-0.05, 0.05, "uniform"),
+             Dist.from_band(0.0, 0.025, "truncnormal"), Dist.fixed(0.3),
+             Dist.from_band(-0.05, 0.05, "triangular")]
+    table = sampling.ParamTable(dists)
+    none = sampling.GaussianCopula([])
+    for b in (0, 3):
+        ref = table.ppf(sampling.uniforms(11, method, b, 700, len(dists), block=1024))
+        got = sampling.draw(11, method, b, 700, table, none, block=1024)
+        assert got.tobytes() == ref.tobytes()
+    corr = sampling.GaussianCopula([([0, 2], np.array([[1.0, 0.6], [0.6, 1.0]]))])
+    ref = table.ppf(corr.apply(sampling.uniforms(11, method, 1, 700, len(dists))))
+    assert sampling.draw(11, method, 1, 700, table, corr).tobytes() == ref.tobytes()
