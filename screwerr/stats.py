@@ -470,13 +470,16 @@ def scan_rows(args, i0, i1):  # pragma: no cover
 
 @njit(cache=True, nogil=True)
 def _hist_norm(hi, lo, p, c, n_bins):  # pragma: no cover
-    """Carry (pose ``p``, column ``c``)'s low counts into the high ones: ``lo < _UNIT``."""
+    """Carry (pose ``p``, column ``c``)'s low counts into the high ones: ``lo < _UNIT``.
+    Only bins with a carry are written, so the pages of ``hi`` stay unmapped (zero) until
+    some bin holds ``_UNIT`` values."""
     h = hi[p, c]
     u = lo[p, c]
     for b in range(n_bins):
         v = u[b]
-        h[b] += v >> 15
-        u[b] = v & (_UNIT - 1)
+        if v >> 15:
+            h[b] += v >> 15
+            u[b] = v & (_UNIT - 1)
 
 
 @njit(cache=True, nogil=True, inline="always")

@@ -644,3 +644,20 @@ def test_histogram_sets_are_as_many_as_concurrent_scans_not_threads():
             s.fold(summaries.pop(k))
     assert 1 <= len(s._counts) <= 2
     assert s.result()["count"].tolist() == [20 * 256] * 3
+
+
+def test_bins_with_more_than_2_15_values_keep_their_counts():
+    """The split counters (16-bit low counts carried into the high ones) stay exact when
+    one bin holds tens of thousands of values."""
+    x = np.zeros((90_000, 1, 1))
+    x[::3] = 1.0                                   # 30 000 ones, 60 000 zeros
+    x[5] = 0.5
+    s = feed(x, 30_000, exact_limit=0, n_bins=64)     # a carry at the third block
+    r = s.result()
+    # sorted: 59 999 zeros (ranks 0 .. 59 998), the 0.5 (rank 59 999), then the ones
+    q = s.quantiles([59_998 / 89_999, 59_999 / 89_999, 60_000 / 89_999])["dx_mm"][:, 0]
+    bound = s.quantile_error_bound()["dx_mm"][0]
+    assert np.abs(q - [0.0, 0.5, 1.0]).max() <= bound
+    assert r["count"][0] == 90_000
+    counts = s._grid()[0][0, 0]
+    assert counts.sum() == 90_000 and counts.max() == 59_999
