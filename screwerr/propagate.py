@@ -65,7 +65,7 @@ class Propagator:
     the first-order model, one GEMM through ``jacobian`` (P, 6, m); the subclass provides
     ``_error_jacobian()``, ``m``, ``n_poses`` and a ``threading.local`` ``_local``."""
 
-    def _scratch(self, name: str, shape: tuple[int, ...]) -> np.ndarray:
+    def scratch(self, name: str, shape: tuple[int, ...]) -> np.ndarray:
         """A per-thread work array, reused from block to block.
 
         Fresh multi-megabyte arrays cost more in page faults than the kernels that fill
@@ -123,7 +123,7 @@ class Propagator:
         S, P = delta.shape[0], self.n_poses
         if out is None:
             out = np.empty((S, P, kernels.N_OUT))
-        G = self._scratch("G", (S, P * 6))
+        G = self.scratch("G", (S, P * 6))
         factors = self.jacobian_factors if self.m else None
         if not self.m:
             G[:] = 0.0
@@ -131,7 +131,7 @@ class Propagator:
             np.matmul(delta, self.jacobian_matrix, out=G)
         else:
             A, B = factors
-            T = self._scratch("T", (S, A.shape[1]))
+            T = self.scratch("T", (S, A.shape[1]))
             np.matmul(delta, A, out=T)
             np.matmul(T, B, out=G)
         kernels.linear_finish(G.reshape(S, P, 6), out)
@@ -182,7 +182,7 @@ class SerialPropagator(Propagator):
         if out is None:
             out = np.empty((delta.shape[0], self.n_poses, kernels.N_OUT))
         F = self.perturbed_factors(
-            delta, self._scratch("F", (delta.shape[0], len(self.chain.pieces), 3, 4)))
+            delta, self.scratch("F", (delta.shape[0], len(self.chain.pieces), 3, 4)))
         kernels.serial_exact(F, *self._trig, self.jtype, self.R0, self.p0, out)
         return out
 

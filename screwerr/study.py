@@ -235,7 +235,7 @@ def _block(plan: Plan, b: int, start: int, stop: int, out: np.ndarray | None = N
     if plan.nested is not None:
         _unit_values(plan, x, start, stop)
     prop = plan.propagator
-    delta = plan.screw_map(x, prop._scratch("delta", (n, prop.m))) if params else \
+    delta = plan.screw_map(x, prop.scratch("delta", (n, prop.m))) if params else \
         np.zeros((n, 0))
     if out is None:
         out = np.empty((n, prop.n_poses, len(plan.columns)))
@@ -262,7 +262,7 @@ def _block(plan: Plan, b: int, start: int, stop: int, out: np.ndarray | None = N
 
 
 def _linear_block(prop, delta: np.ndarray, vals: np.ndarray, scan) -> None:
-    """The serial first-order model of a block in one compiled call (:func:`_linear_rows`):
+    """The first-order model of a block in one compiled call (:func:`_linear_rows`):
     the GIL is taken once per block, not once per chunk and kernel (each hand-over costs
     tens of microseconds between two busy workers)."""
     A, B = prop.linear_operands()
@@ -270,8 +270,8 @@ def _linear_block(prop, delta: np.ndarray, vals: np.ndarray, scan) -> None:
     if A is None:                               # no merged factors: T = delta, A unused
         T, A = delta, np.zeros((0, 0))
     else:
-        T = prop._scratch("T", (S, A.shape[1]))
-    G = prop._scratch("G", (min(S, _CHUNK), P * 6))
+        T = prop.scratch("T", (S, A.shape[1]))
+    G = prop.scratch("G_chunk", (min(S, _CHUNK), P * 6))
     args = scan.compiled_rows() if scan is not None else None
     if args is None:
         _linear_rows(delta, A, T, B, G, vals, _CHUNK)
@@ -454,13 +454,16 @@ def _warm_up(plan: Plan, workers: int) -> float:
 
     t0 = time.perf_counter()
     n = min(plan.samples, 4)
-    _x, vals = _block(plan, 0, 0, n)
     for limit in (10**18, -1):                      # exact and histogram quantiles
         st = PoseStats(plan.propagator.n_poses, plan.columns, n_samples_total=2 * n,
                        exact_limit=limit)
-        st.update(vals)
+        buf = np.empty((n, plan.propagator.n_poses, len(plan.columns)))
+        scan = st.scanner(buf, start=0)             # the engine's scanned block
+        _x, vals = _block(plan, 0, 0, n, buf, scan=scan)
+        st.fold(scan.close())
         st.update(vals)
         st.result()
+    _block(plan, 0, 0, n)                           # and the block without statistics
     return time.perf_counter() - t0
 
 
