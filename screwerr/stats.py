@@ -665,17 +665,19 @@ def _final_grid(vmin, vmax, count, n_bins, ef, kf):  # pragma: no cover
 
 
 @njit(cache=True, nogil=True)
-def _merge_counts(out, ef, kf, count, ex, k0, iw, has, wmin, wmax, hi, low
+def _merge_counts(out, cols, ef, kf, count, ex, k0, iw, has, wmin, wmax, hi, low
                   ):  # pragma: no cover
-    """Add one histogram set, re-keyed to the final grid (exponents ``ef``, first
-    keys ``kf``), into ``out`` (C, P, n_bins), for the poses with ``count > 0``. Only the
-    bins of the range the set has seen can hold counts. Keys are integers below 2**53
-    in magnitude, so the re-keying ``floor(key / 2**de)`` is an arithmetic shift."""
-    C, P, N = out.shape
+    """Add one histogram set's columns ``cols``, re-keyed to the final grid (exponents
+    ``ef``, first keys ``kf``), into ``out`` (len(cols), P, n_bins), for the poses with
+    ``count > 0``. Only the bins of the range the set has seen can hold counts. Keys are
+    integers below 2**53 in magnitude, so the re-keying ``floor(key / 2**de)`` is an
+    arithmetic shift."""
+    P = out.shape[1]
     for p in range(P):
         if count[p] == 0:
             continue
-        for c in range(C):
+        for ci in range(cols.shape[0]):
+            c = cols[ci]
             if not has[p, c]:
                 continue
             de = min(ef[p, c] - ex[p, c], 63)
@@ -684,7 +686,7 @@ def _merge_counts(out, ef, kf, count, ex, k0, iw, has, wmin, wmax, hi, low
             j0 = int(np.floor(wmin[p, c] * iw[p, c])) - k0i
             j1 = int(np.floor(wmax[p, c] * iw[p, c])) - k0i + 1
             h, u = hi[p, c], low[p, c]
-            o = out[c, p]
+            o = out[ci, p]
             if de == 0:                              # the same lattice: an offset
                 off = k0i - kfi
                 oo = o[j0 + off:j1 + off]
@@ -1002,7 +1004,8 @@ class PoseStats:
         Bins per (pose, column) histogram, at least 2. Memory per concurrent scan
         ``8 * n_poses * n_columns * n_bins`` bytes (12 if more than 2**31 - 1 samples),
         plus 2 bytes per value of the largest block it scans (the block's bin indexes; 4
-        if ``n_bins >= 32767``), and ``8 * n_poses * n_columns * n_bins`` for a result.
+        if ``n_bins >= 32767``), and ``4 * n_poses * n_bins`` while a result is computed
+        (one column at a time; 8 beyond 2**31 - 1 samples).
 
     See the module docstring for the two steps per block, validity, accuracy, the
     quantile error bound and determinism.
@@ -1042,7 +1045,8 @@ class PoseStats:
         self._no_mask = np.ones((1, 1), bool)
         self._lock = threading.Lock()
         self._scanned = 0                    # blocks scanned, for the merged-counts cache
-        self._merged: tuple[int, int, Any] | None = None
+        self._final: tuple | None = None      # the final grid, for a (scans, rows) state
+        self._merged: tuple | None = None     # the merged counts of the last column asked
         if self.exact:
             # invalid sample-poses are stored as +inf so that they sort last
             self._store = _prefaulted((n_samples_total, P, C), np.float64)
@@ -1131,32 +1135,43 @@ class PoseStats:
         self.fold(self.scan(block, valid, start=self._rows))
 
     # -- the final grid -----------------------------------------------------------------
-    def _grid(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Histogram mode: the merged counts (C, P, n_bins) on the final grid, its bin
-        widths and lower edges (P, C) (module docstring); cached until the next scan."""
+    def _grid(self) -> tuple[np.ndarray, np.ndarray]:
+        """Histogram mode: the final grid's bin widths and lower edges (P, C) (module
+        docstring); cached until the next scan."""
         key = (self._scanned, self._rows)
-        if self._merged is not None and self._merged[:2] == key:
+        if self._final is None or self._final[0] != key:
+            P, C = self.n_poses, len(self.columns)
+            ef = np.zeros((P, C), np.int64)
+            kf = np.zeros((P, C))
+            _final_grid(self._min, self._max, self._count, self.n_bins, ef, kf)
+            w = np.ldexp(1.0, ef)
+            self._final = (key, ef, kf, w, kf * w)
+            self._merged = None
+        return self._final[3], self._final[4]
+
+    def _column_counts(self, j: int) -> np.ndarray:
+        """Histogram mode: the merged counts (P, n_bins) of column ``j`` on the final
+        grid (one column at a time: ``4 * n_poses * n_bins`` bytes); the last one is
+        cached until the next scan."""
+        self._grid()
+        key, ef, kf = self._final[:3]
+        if self._merged is not None and self._merged[:2] == (key, j):
             return self._merged[2]
-        P, C, N = self.n_poses, len(self.columns), self.n_bins
-        ef = np.zeros((P, C), np.int64)
-        kf = np.zeros((P, C))
-        _final_grid(self._min, self._max, self._count, N, ef, kf)
         big = self.n_samples_total >= 2**31 - 1
-        counts = np.zeros((C, P, N), np.int64 if big else np.int32)
+        counts = np.zeros((1, self.n_poses, self.n_bins), np.int64 if big else np.int32)
+        cols = np.array([j], np.int64)
         for h in list(self._counts):
-            _merge_counts(counts, ef, kf, self._count, h.ex, h.k0, h.iw, h.has, h.wmin,
-                          h.wmax, h.hi, h.low)
-        w = np.ldexp(1.0, ef)
-        grid = (counts, w, kf * w)
-        self._merged = (*key, grid)
-        return grid
+            _merge_counts(counts, cols, ef, kf, self._count, h.ex, h.k0, h.iw, h.has,
+                          h.wmin, h.wmax, h.hi, h.low)
+        self._merged = (key, j, counts[0])
+        return counts[0]
 
     # -- results ------------------------------------------------------------------------
     def quantile_error_bound(self) -> dict[str, np.ndarray]:
         """Per column, ``(n_poses,)`` bound on the quantile error: 0 in exact mode, the
         final bin width in histogram mode (NaN for poses without values)."""
         out = {}
-        w = None if self.exact else self._grid()[1]
+        w = None if self.exact else self._grid()[0]
         for j, c in enumerate(self.columns):
             b = np.zeros(self.n_poses) if self.exact else w[:, j].copy()
             b[self._count == 0] = np.nan
@@ -1238,7 +1253,8 @@ class PoseStats:
     def _hist_quantiles(self, j: int, qs: np.ndarray, vmin: np.ndarray,
                         vmax: np.ndarray) -> np.ndarray:
         n = self._count
-        counts, width, edge = self._grid()
+        width, edge = self._grid()
+        counts = self._column_counts(j)
         nn = np.maximum(n, 1)
         h = (nn - 1)[None, :] * qs[:, None]
         f = np.floor(h)
@@ -1248,7 +1264,7 @@ class PoseStats:
         e12 = np.full((2 * k1.shape[0], k1.shape[1]), np.nan)
         lo, w = np.ascontiguousarray(edge[:, j]), np.ascontiguousarray(width[:, j])
         vmn, vmx = np.ascontiguousarray(vmin), np.ascontiguousarray(vmax)
-        _order_stats(counts[j], np.concatenate([k1, k2]), lo, w, vmn, vmx, n, e12)
+        _order_stats(counts, np.concatenate([k1, k2]), lo, w, vmn, vmx, n, e12)
         e1, e2 = e12[:k1.shape[0]], e12[k1.shape[0]:]
         est = e1 + g * (e2 - e1)
         with np.errstate(invalid="ignore"):

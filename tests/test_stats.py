@@ -218,7 +218,7 @@ def test_histogram_range_grows_on_both_sides_with_a_mask():
             v = x[valid[:, p], p, j]
             for name, q in QUANTILES.items():
                 assert abs(r[f"{c}_{name}"][p] - np.quantile(v, q)) <= bound[c][p] * (1 + 1e-9)
-            _counts, width, edge = s._grid()
+            width, edge = s._grid()
             lo, w = edge[p, j], width[p, j]
             assert lo <= v.min() and v.max() < lo + 256 * w
             assert w <= 2 * (v.max() - v.min()) / 255      # the final grid fits the range
@@ -233,7 +233,7 @@ def test_histogram_memory_does_not_grow_with_the_sample_count():
     block = np.random.default_rng(0).standard_normal((1000, 5, 3))
     for s in (small, big):
         s.update(block)
-        assert s._grid()[0].shape == (3, 5, 4096)          # (columns, poses, bins)
+        assert s._column_counts(2).shape == (5, 4096)        # (poses, bins), a column
         (counts,) = s._counts                           # one scan at a time: one set
         assert counts.hi.shape[:2] == counts.low.shape[:2] == (5, 3)
     assert small._counts[0].low.shape == big._counts[0].low.shape
@@ -659,5 +659,5 @@ def test_bins_with_more_than_2_15_values_keep_their_counts():
     bound = s.quantile_error_bound()["dx_mm"][0]
     assert np.abs(q - [0.0, 0.5, 1.0]).max() <= bound
     assert r["count"][0] == 90_000
-    counts = s._grid()[0][0, 0]
+    counts = s._column_counts(0)[0]
     assert counts.sum() == 90_000 and counts.max() == 59_999
