@@ -186,6 +186,14 @@ class SerialPropagator(Propagator):
         kernels.serial_exact(F, *self._trig, self.jtype, self.R0, self.p0, out)
         return out
 
+    def exact_operands(self) -> tuple:
+        """The exact model's operands, for compiled callers: ``(W, consts, prog, G)`` of
+        :meth:`FactorProgram.perturbed_factors` (``tw = delta @ W``, ``G`` inserts) and
+        ``(cqT, sqT, qvT, jtype, R0, p0)`` of :func:`kernels.serial_exact`."""
+        fp = self.program
+        return (fp._W, fp._consts, fp._prog, fp._n_inserts, *self._trig, self.jtype,
+                self.R0, self.p0)
+
     def exact_reference(self, delta: np.ndarray) -> np.ndarray:
         """Exact errors by plain 4x4 products and ``lie.log``: the kernel's test oracle."""
         F = self.perturbed_factors_reference(delta)              # (S, n+1, 4, 4)

@@ -246,6 +246,9 @@ def _block(plan: Plan, b: int, start: int, stop: int, out: np.ndarray | None = N
     elif plan.model == "linear" and prop.m:
         _linear_block(prop, delta, vals, scan)
         return x, vals
+    elif plan.model == "exact" and not plan.parallel and prop.m:
+        _exact_block(prop, delta, vals, scan)
+        return x, vals
     elif plan.parallel:
         prop.exact(delta, vals)
     else:
@@ -280,6 +283,53 @@ def _linear_block(prop, delta: np.ndarray, vals: np.ndarray, scan) -> None:
         return
     _linear_rows_scanned(delta, A, T, B, G, vals, _CHUNK, args)
     scan.rows_done()
+
+
+def _exact_block(prop, delta: np.ndarray, vals: np.ndarray, scan) -> None:
+    """The serial exact model of a block in one compiled call (:func:`_exact_rows`), for
+    the same reason as :func:`_linear_block`."""
+    W, consts, prog, G, cqT, sqT, qvT, jtype, R0, p0 = prop.exact_operands()
+    S = vals.shape[0]
+    tw = prop.scratch("tw", (S, G * 6))
+    F = prop.scratch("F", (S, len(prop.chain.pieces), 3, 4))
+    args = scan.compiled_rows() if scan is not None else None
+    if args is None:
+        _exact_rows(delta, W, tw, consts, prog, F, cqT, sqT, qvT, jtype, R0, p0, vals,
+                    _CHUNK)
+        if scan is not None:
+            scan.rows(0, S)
+        return
+    _exact_rows_scanned(delta, W, tw, consts, prog, F, cqT, sqT, qvT, jtype, R0, p0, vals,
+                        _CHUNK, args)
+    scan.rows_done()
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _exact_factors(delta, W, tw, consts, prog, F):  # pragma: no cover
+    """The block's per-sample factors: ``tw = delta @ W``, then the inserts assembled."""
+    np.dot(delta, W, tw)
+    kernels.assemble_factors(tw.reshape(tw.shape[0], tw.shape[1] // 6, 6), consts, prog, F)
+
+
+@njit(cache=True, nogil=True)
+def _exact_rows(delta, W, tw, consts, prog, F, cqT, sqT, qvT, jtype, R0, p0, vals, chunk
+                ):  # pragma: no cover
+    """The exact model of a block (``kernels.serial_exact``) in chunks of ``chunk`` rows."""
+    _exact_factors(delta, W, tw, consts, prog, F)
+    for i0 in range(0, vals.shape[0], chunk):
+        i1 = min(vals.shape[0], i0 + chunk)
+        kernels.serial_exact(F[i0:i1], cqT, sqT, qvT, jtype, R0, p0, vals[i0:i1])
+
+
+@njit(cache=True, nogil=True)
+def _exact_rows_scanned(delta, W, tw, consts, prog, F, cqT, sqT, qvT, jtype, R0, p0, vals,
+                        chunk, args):  # pragma: no cover
+    """:func:`_exact_rows`, each chunk scanned into the statistics while in cache."""
+    _exact_factors(delta, W, tw, consts, prog, F)
+    for i0 in range(0, vals.shape[0], chunk):
+        i1 = min(vals.shape[0], i0 + chunk)
+        kernels.serial_exact(F[i0:i1], cqT, sqT, qvT, jtype, R0, p0, vals[i0:i1])
+        scan_rows(args, i0, i1)
 
 
 @njit(cache=True, nogil=True, inline="always")

@@ -364,3 +364,25 @@ def test_the_compiled_first_order_block_is_the_propagator_s_model(tmp_path, conf
         s2 = again.scan(vals.copy(), start=1024)
         for a, b in zip(summary[2:], s2[2:]):
             assert a.tobytes() == b.tobytes()
+
+
+def test_the_compiled_exact_block_is_the_propagator_s_model(tmp_path):
+    """The engine's one-call exact block gives the propagator's exact values (to a few
+    ulps: the insert twists come from another BLAS binding) and scans what it wrote."""
+    from screwerr.config import load_config
+    from screwerr.stats import PoseStats
+    import screwerr.study as study
+
+    plan = study.prepare(load_config(ROOT / "configs" / "seed000-arm.yaml"), samples=3000,
+                         model="exact", out=tmp_path / "o")
+    prop = plan.propagator
+    st = PoseStats(prop.n_poses, plan.columns, n_samples_total=2048, exact_limit=0)
+    buf = np.empty((1024, prop.n_poses, len(plan.columns)))
+    scan = st.scanner(buf, start=1024)
+    x, vals = study._block(plan, 1, 1024, 2048, buf, scan=scan)
+    summary = scan.close()
+    ref = prop.exact(plan.screw_map(x))
+    np.testing.assert_allclose(vals, ref, rtol=1e-12, atol=1e-15)
+    again = PoseStats(prop.n_poses, plan.columns, n_samples_total=2048, exact_limit=0)
+    for a, b in zip(summary[2:], again.scan(vals.copy(), start=1024)[2:]):
+        assert a.tobytes() == b.tobytes()
