@@ -71,6 +71,51 @@ def linear_finish(G, out):
             out[s, p, 7] = math.sqrt(rx * rx + ry * ry + rz * rz)
 
 
+CHUNK = 128     # sample rows per product chunk: its work arrays stay in L2
+
+
+@nb.njit(cache=True, nogil=True, inline="always")
+def linear_chunk(T, B, G, out, i0, i1):  # pragma: no cover
+    """Rows ``i0 .. i1`` of ``out = finish(T @ B)`` (G: a chunk's (rows, P * 6) work)."""
+    g = G[:i1 - i0]
+    np.dot(T[i0:i1], B, g)
+    linear_finish(g.reshape(i1 - i0, out.shape[1], 6), out[i0:i1])
+
+
+@nb.njit(cache=True, nogil=True, inline="always")
+def linear_start(delta, A, T):  # pragma: no cover
+    """``T = delta @ A`` where there are merged factors (``A`` not empty)."""
+    if A.shape[0]:
+        np.dot(delta, A, T)
+
+
+@nb.njit(cache=True, nogil=True)
+def linear_rows(delta, A, T, B, G, out, chunk):  # pragma: no cover
+    """First-order errors ``out = finish(delta @ A @ B)`` (``A`` empty: ``T`` is
+    ``delta``), in chunks of ``chunk`` rows, in one call (one GIL hand-over)."""
+    linear_start(delta, A, T)
+    for i0 in range(0, out.shape[0], chunk):
+        linear_chunk(T, B, G, out, i0, min(out.shape[0], i0 + chunk))
+
+
+@nb.njit(cache=True, nogil=True, inline="always")
+def exact_factors(delta, W, tw, consts, prog, F):  # pragma: no cover
+    """Per-sample factors: the insert twists ``tw = delta @ W``, then assembled."""
+    np.dot(delta, W, tw)
+    assemble_factors(tw.reshape(tw.shape[0], tw.shape[1] // 6, 6), consts, prog, F)
+
+
+@nb.njit(cache=True, nogil=True)
+def exact_rows(delta, W, tw, consts, prog, F, cqT, sqT, qvT, jtype, R0, p0, out, chunk
+               ):  # pragma: no cover
+    """Exact errors: the factors, then :func:`serial_exact` in chunks of ``chunk``
+    rows, in one call (one GIL hand-over)."""
+    exact_factors(delta, W, tw, consts, prog, F)
+    for i0 in range(0, out.shape[0], chunk):
+        i1 = min(out.shape[0], i0 + chunk)
+        serial_exact(F[i0:i1], cqT, sqT, qvT, jtype, R0, p0, out[i0:i1])
+
+
 def warm_up() -> None:
     """Compile (or load from cache) every kernel on tiny inputs."""
     F = np.zeros((1, 2, 3, 4))

@@ -110,31 +110,31 @@ class Propagator:
                     self._factors = _merged(self.jacobian_matrix)
         return self._factors
 
-    def linear_operands(self) -> tuple[np.ndarray | None, np.ndarray]:
-        """``(A, B)`` of :attr:`jacobian_factors`, or ``(None, jacobian_matrix)``: the
-        first-order errors of ``delta`` are ``delta @ A @ B`` (or ``delta @ B``) then the
-        norms (:func:`kernels.linear_finish`)."""
-        f = self.jacobian_factors if self.m else None
-        return (None, self.jacobian_matrix) if f is None else f
+    def linear_work(self, delta: np.ndarray) -> tuple:
+        """The operands ``(A, T, B, G)`` of :func:`kernels.linear_rows` for ``delta``
+        (S, m), m > 0: the merged factors (``A`` empty and ``T = delta`` without them) and
+        this thread's work arrays."""
+        S = delta.shape[0]
+        f = self.jacobian_factors
+        if f is None:
+            A, T, B = np.zeros((0, 0)), delta, self.jacobian_matrix
+        else:
+            A, B = f
+            T = self.scratch("T", (S, A.shape[1]))
+        G = self.scratch("G", (min(S, kernels.CHUNK), B.shape[1]))
+        return A, T, B, G
 
     def linear(self, delta: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
-        """First-order errors, delta (S, m) -> (S, P, 8): one GEMM (two through the
-        low-rank factors, where they exist) into a work array (S, P * 6), then the norms."""
+        """First-order errors, delta (S, m) -> (S, P, 8): the product through the merged
+        factors, where they exist, in row chunks, then the norms (one compiled call)."""
         S, P = delta.shape[0], self.n_poses
         if out is None:
             out = np.empty((S, P, kernels.N_OUT))
-        G = self.scratch("G", (S, P * 6))
-        factors = self.jacobian_factors if self.m else None
         if not self.m:
-            G[:] = 0.0
-        elif factors is None:
-            np.matmul(delta, self.jacobian_matrix, out=G)
-        else:
-            A, B = factors
-            T = self.scratch("T", (S, A.shape[1]))
-            np.matmul(delta, A, out=T)
-            np.matmul(T, B, out=G)
-        kernels.linear_finish(G.reshape(S, P, 6), out)
+            kernels.linear_finish(np.zeros((S, P, 6)), out)
+            return out
+        delta = np.ascontiguousarray(delta, dtype=np.float64)
+        kernels.linear_rows(delta, *self.linear_work(delta), out, kernels.CHUNK)
         return out
 
 
@@ -178,21 +178,26 @@ class SerialPropagator(Propagator):
         return self.program.perturbed_factors_reference(delta)
 
     def exact(self, delta: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
-        """Exact errors, delta (S, m) -> (S, P, 8) (compiled kernel)."""
+        """Exact errors, delta (S, m) -> (S, P, 8) (one compiled call)."""
         if out is None:
             out = np.empty((delta.shape[0], self.n_poses, kernels.N_OUT))
-        F = self.perturbed_factors(
-            delta, self.scratch("F", (delta.shape[0], len(self.chain.pieces), 3, 4)))
-        kernels.serial_exact(F, *self._trig, self.jtype, self.R0, self.p0, out)
+        if not self.m:
+            F = self.perturbed_factors(delta)
+            kernels.serial_exact(F, *self._trig, self.jtype, self.R0, self.p0, out)
+            return out
+        delta = np.ascontiguousarray(delta, dtype=np.float64)
+        kernels.exact_rows(delta, *self.exact_work(delta), out, kernels.CHUNK)
         return out
 
-    def exact_operands(self) -> tuple:
-        """The exact model's operands, for compiled callers: ``(W, consts, prog, G)`` of
-        :meth:`FactorProgram.perturbed_factors` (``tw = delta @ W``, ``G`` inserts) and
-        ``(cqT, sqT, qvT, jtype, R0, p0)`` of :func:`kernels.serial_exact`."""
-        fp = self.program
-        return (fp._W, fp._consts, fp._prog, fp._n_inserts, *self._trig, self.jtype,
-                self.R0, self.p0)
+    def exact_work(self, delta: np.ndarray) -> tuple:
+        """The operands of :func:`kernels.exact_rows` for ``delta`` (S, m), m > 0:
+        ``(W, tw, consts, prog, F)`` of the factor program (``tw = delta @ W``) with this
+        thread's work arrays, and ``(cqT, sqT, qvT, jtype, R0, p0)`` of the chain."""
+        fp, S = self.program, delta.shape[0]
+        tw = self.scratch("tw", (S, fp._n_inserts * 6))
+        F = self.scratch("F", (S, len(self.chain.pieces), 3, 4))
+        return (fp._W, tw, fp._consts, fp._prog, F, *self._trig, self.jtype, self.R0,
+                self.p0)
 
     def exact_reference(self, delta: np.ndarray) -> np.ndarray:
         """Exact errors by plain 4x4 products and ``lie.log``: the kernel's test oracle."""

@@ -33,6 +33,12 @@ def block_ranges(n_samples: int, block: int = BLOCK) -> list[tuple[int, int]]:
     return [(s, min(s + block, n_samples)) for s in range(0, n_samples, block)]
 
 
+def _block_rng(seed: int, block_index: int) -> np.random.Generator:
+    """The independent stream of block ``block_index`` (random and lhs methods)."""
+    return np.random.Generator(np.random.PCG64(
+        np.random.SeedSequence(seed, spawn_key=(block_index,))))
+
+
 def uniforms(seed: int, method: str, block_index: int, n: int, d: int,
              block: int = BLOCK) -> np.ndarray:
     """Uniform variates in (0, 1) for one block: (n, d)."""
@@ -46,8 +52,7 @@ def uniforms(seed: int, method: str, block_index: int, n: int, d: int,
             warnings.simplefilter("ignore")
             u = eng.random(n)
     else:
-        rng = np.random.Generator(np.random.PCG64(
-            np.random.SeedSequence(seed, spawn_key=(block_index,))))
+        rng = _block_rng(seed, block_index)
         u = rng.random((n, d))
         if method == "lhs":
             perm = rng.permuted(np.tile(np.arange(n, dtype=np.float64), (d, 1)), axis=1).T
@@ -66,8 +71,7 @@ def draw(seed: int, method: str, block_index: int, n: int, table: "ParamTable",
     d = len(table.kinds)
     if method != "random" or copula.groups or d == 0 or n == 0:
         return table.ppf(copula.apply(uniforms(seed, method, block_index, n, d, block=block)))
-    rng = np.random.Generator(np.random.PCG64(
-        np.random.SeedSequence(seed, spawn_key=(block_index,))))
+    rng = _block_rng(seed, block_index)
     out = np.empty((n, d))
     _random_ppf(rng, n, d, table.kinds, table.prm, out)
     return out

@@ -35,8 +35,12 @@ from .errors import InputError
 from .mechanisms import serial
 from .propagate import COLUMNS, SerialPropagator
 from .sources import ScrewMap, build_sources
-from .stats import RUN as _CHUNK, scan_rows
+from .stats import scan_rows
 from .trajectory import from_config as trajectory_from_config
+
+# rows per product chunk; a multiple of stats.RUN, as scanned row ranges must start at
+# run boundaries (tests check it)
+_CHUNK = kernels.CHUNK
 
 STATS = ("mean", "std", "min", "max", "p50", "p95", "p99")
 
@@ -224,9 +228,9 @@ def _block(plan: Plan, b: int, start: int, stop: int, out: np.ndarray | None = N
     """Sample and propagate one block: returns (x params, values (S, P, C)).
 
     ``out`` (at least (S, P, C)) is filled when given (a recycled buffer).  ``scan`` (a
-    :class:`~screwerr.stats.BlockScan` of ``out``) gets the rows as they are filled: the
-    serial exact and first-order models fill them in chunks of ``_CHUNK`` samples, each
-    scanned while it is in cache; the others fill the whole block, then scan it.
+    :class:`~screwerr.stats.BlockScan` of ``out``) gets the rows: the serial exact and
+    the first-order models scan each chunk of ``_CHUNK`` samples as they fill it, while
+    it is in cache; the others fill the whole block, then scan it.
     """
     params = plan.params
     n = stop - start
@@ -240,124 +244,68 @@ def _block(plan: Plan, b: int, start: int, stop: int, out: np.ndarray | None = N
     if out is None:
         out = np.empty((n, prop.n_poses, len(plan.columns)))
     vals = out[:n]
-    if plan.model == "both":
-        prop.exact(delta, vals[:, :, :8])
-        prop.linear(delta, vals[:, :, 8:])
-    elif plan.model == "linear" and prop.m:
+    if plan.model == "linear" and prop.m and scan is not None:
         _linear_block(prop, delta, vals, scan)
-        return x, vals
-    elif plan.model == "exact" and not plan.parallel and prop.m:
+    elif plan.model == "exact" and not plan.parallel and prop.m and scan is not None:
         _exact_block(prop, delta, vals, scan)
-        return x, vals
-    elif plan.parallel:
-        prop.exact(delta, vals)
     else:
-        model = prop.exact if plan.model == "exact" else prop.linear
-        for i0 in range(0, n, _CHUNK):
-            i1 = min(n, i0 + _CHUNK)
-            model(delta[i0:i1], vals[i0:i1])
-            if scan is not None:
-                scan.rows(i0, i1)
-        return x, vals
-    if scan is not None:
-        scan.rows(0, n)
+        if plan.model == "both":
+            prop.exact(delta, vals[:, :, :8])
+            prop.linear(delta, vals[:, :, 8:])
+        else:
+            (prop.exact if plan.model == "exact" else prop.linear)(delta, vals)
+        if scan is not None:
+            scan.rows(0, n)
     return x, vals
 
 
 def _linear_block(prop, delta: np.ndarray, vals: np.ndarray, scan) -> None:
-    """The first-order model of a block in one compiled call (:func:`_linear_rows`):
-    the GIL is taken once per block, not once per chunk and kernel (each hand-over costs
-    tens of microseconds between two busy workers)."""
-    A, B = prop.linear_operands()
-    S, P = vals.shape[:2]
-    if A is None:                               # no merged factors: T = delta, A unused
-        T, A = delta, np.zeros((0, 0))
-    else:
-        T = prop.scratch("T", (S, A.shape[1]))
-    G = prop.scratch("G_chunk", (min(S, _CHUNK), P * 6))
-    args = scan.compiled_rows() if scan is not None else None
+    """The first-order model of a block and its statistics scan in one compiled call
+    (:func:`_linear_rows_scanned`), each chunk scanned while in cache: the GIL is taken
+    once per block, not once per chunk and kernel (each hand-over costs tens of
+    microseconds between two busy workers). Without a per-row scan (exact-mode
+    statistics) the propagator's own call, then the scan."""
+    args = scan.compiled_rows()
     if args is None:
-        _linear_rows(delta, A, T, B, G, vals, _CHUNK)
-        if scan is not None:
-            scan.rows(0, S)
+        prop.linear(delta, vals)
+        scan.rows(0, vals.shape[0])
         return
-    _linear_rows_scanned(delta, A, T, B, G, vals, _CHUNK, args)
+    _linear_rows_scanned(delta, *prop.linear_work(delta), vals, _CHUNK, args)
     scan.rows_done()
 
 
 def _exact_block(prop, delta: np.ndarray, vals: np.ndarray, scan) -> None:
-    """The serial exact model of a block in one compiled call (:func:`_exact_rows`), for
-    the same reason as :func:`_linear_block`."""
-    W, consts, prog, G, cqT, sqT, qvT, jtype, R0, p0 = prop.exact_operands()
-    S = vals.shape[0]
-    tw = prop.scratch("tw", (S, G * 6))
-    F = prop.scratch("F", (S, len(prop.chain.pieces), 3, 4))
-    args = scan.compiled_rows() if scan is not None else None
+    """The serial exact model of a block and its scan in one compiled call
+    (:func:`_exact_rows_scanned`), as :func:`_linear_block`."""
+    args = scan.compiled_rows()
     if args is None:
-        _exact_rows(delta, W, tw, consts, prog, F, cqT, sqT, qvT, jtype, R0, p0, vals,
-                    _CHUNK)
-        if scan is not None:
-            scan.rows(0, S)
+        prop.exact(delta, vals)
+        scan.rows(0, vals.shape[0])
         return
-    _exact_rows_scanned(delta, W, tw, consts, prog, F, cqT, sqT, qvT, jtype, R0, p0, vals,
-                        _CHUNK, args)
+    _exact_rows_scanned(delta, *prop.exact_work(delta), vals, _CHUNK, args)
     scan.rows_done()
 
 
-@njit(cache=True, nogil=True, inline="always")
-def _exact_factors(delta, W, tw, consts, prog, F):  # pragma: no cover
-    """The block's per-sample factors: ``tw = delta @ W``, then the inserts assembled."""
-    np.dot(delta, W, tw)
-    kernels.assemble_factors(tw.reshape(tw.shape[0], tw.shape[1] // 6, 6), consts, prog, F)
-
-
 @njit(cache=True, nogil=True)
-def _exact_rows(delta, W, tw, consts, prog, F, cqT, sqT, qvT, jtype, R0, p0, vals, chunk
-                ):  # pragma: no cover
-    """The exact model of a block (``kernels.serial_exact``) in chunks of ``chunk`` rows."""
-    _exact_factors(delta, W, tw, consts, prog, F)
+def _linear_rows_scanned(delta, A, T, B, G, vals, chunk, args):  # pragma: no cover
+    """:func:`kernels.linear_rows`, each chunk scanned into the statistics
+    (:func:`~screwerr.stats.scan_rows`) while in cache."""
+    kernels.linear_start(delta, A, T)
     for i0 in range(0, vals.shape[0], chunk):
         i1 = min(vals.shape[0], i0 + chunk)
-        kernels.serial_exact(F[i0:i1], cqT, sqT, qvT, jtype, R0, p0, vals[i0:i1])
+        kernels.linear_chunk(T, B, G, vals, i0, i1)
+        scan_rows(args, i0, i1)
 
 
 @njit(cache=True, nogil=True)
 def _exact_rows_scanned(delta, W, tw, consts, prog, F, cqT, sqT, qvT, jtype, R0, p0, vals,
                         chunk, args):  # pragma: no cover
-    """:func:`_exact_rows`, each chunk scanned into the statistics while in cache."""
-    _exact_factors(delta, W, tw, consts, prog, F)
+    """:func:`kernels.exact_rows`, each chunk scanned into the statistics while in
+    cache."""
+    kernels.exact_factors(delta, W, tw, consts, prog, F)
     for i0 in range(0, vals.shape[0], chunk):
         i1 = min(vals.shape[0], i0 + chunk)
         kernels.serial_exact(F[i0:i1], cqT, sqT, qvT, jtype, R0, p0, vals[i0:i1])
-        scan_rows(args, i0, i1)
-
-
-@njit(cache=True, nogil=True, inline="always")
-def _linear_chunk(T, B, G, vals, i0, i1):  # pragma: no cover
-    """Rows ``i0 .. i1`` of ``vals = finish(T @ B)`` (G: a chunk's work space)."""
-    g = G[:i1 - i0]
-    np.dot(T[i0:i1], B, g)
-    kernels.linear_finish(g.reshape(i1 - i0, vals.shape[1], 6), vals[i0:i1])
-
-
-@njit(cache=True, nogil=True)
-def _linear_rows(delta, A, T, B, G, vals, chunk):  # pragma: no cover
-    """``vals = finish(delta @ A @ B)`` (``A`` empty: ``T`` is ``delta``) in chunks of
-    ``chunk`` rows."""
-    if A.shape[0]:
-        np.dot(delta, A, T)
-    for i0 in range(0, vals.shape[0], chunk):
-        _linear_chunk(T, B, G, vals, i0, min(vals.shape[0], i0 + chunk))
-
-
-@njit(cache=True, nogil=True)
-def _linear_rows_scanned(delta, A, T, B, G, vals, chunk, args):  # pragma: no cover
-    """:func:`_linear_rows`, each chunk scanned into the statistics while in cache."""
-    if A.shape[0]:
-        np.dot(delta, A, T)
-    for i0 in range(0, vals.shape[0], chunk):
-        i1 = min(vals.shape[0], i0 + chunk)
-        _linear_chunk(T, B, G, vals, i0, i1)
         scan_rows(args, i0, i1)
 
 

@@ -661,3 +661,10 @@ def test_bins_with_more_than_2_15_values_keep_their_counts():
     assert r["count"][0] == 90_000
     counts = s._column_counts(0)[0]
     assert counts.sum() == 90_000 and counts.max() == 59_999
+
+
+def test_the_engine_s_chunks_start_at_run_boundaries():
+    from screwerr import kernels
+    from screwerr.stats import RUN
+
+    assert kernels.CHUNK % RUN == 0
