@@ -245,9 +245,10 @@ def _block(plan: Plan, b: int, start: int, stop: int, out: np.ndarray | None = N
         out = np.empty((n, prop.n_poses, len(plan.columns)))
     vals = out[:n]
     if plan.model == "linear" and prop.m and scan is not None:
-        _linear_block(prop, delta, vals, scan)
+        _scanned_block(prop.linear, _linear_rows_scanned, prop.linear_work, delta, vals,
+                       scan)
     elif plan.model == "exact" and not plan.parallel and prop.m and scan is not None:
-        _exact_block(prop, delta, vals, scan)
+        _scanned_block(prop.exact, _exact_rows_scanned, prop.exact_work, delta, vals, scan)
     else:
         if plan.model == "both":
             prop.exact(delta, vals[:, :, :8])
@@ -259,30 +260,19 @@ def _block(plan: Plan, b: int, start: int, stop: int, out: np.ndarray | None = N
     return x, vals
 
 
-def _linear_block(prop, delta: np.ndarray, vals: np.ndarray, scan) -> None:
-    """The first-order model of a block and its statistics scan in one compiled call
-    (:func:`_linear_rows_scanned`), each chunk scanned while in cache: the GIL is taken
+def _scanned_block(model, scanned, work, delta: np.ndarray, vals: np.ndarray,
+                   scan) -> None:
+    """A model on a block and its statistics scan in one compiled call (``scanned``, on
+    the operands ``work(delta)``), each chunk scanned while in cache: the GIL is taken
     once per block, not once per chunk and kernel (each hand-over costs tens of
     microseconds between two busy workers). Without a per-row scan (exact-mode
-    statistics) the propagator's own call, then the scan."""
+    statistics) the propagator's own ``model`` call, then the scan."""
     args = scan.compiled_rows()
     if args is None:
-        prop.linear(delta, vals)
+        model(delta, vals)
         scan.rows(0, vals.shape[0])
         return
-    _linear_rows_scanned(delta, *prop.linear_work(delta), vals, _CHUNK, args)
-    scan.rows_done()
-
-
-def _exact_block(prop, delta: np.ndarray, vals: np.ndarray, scan) -> None:
-    """The serial exact model of a block and its scan in one compiled call
-    (:func:`_exact_rows_scanned`), as :func:`_linear_block`."""
-    args = scan.compiled_rows()
-    if args is None:
-        prop.exact(delta, vals)
-        scan.rows(0, vals.shape[0])
-        return
-    _exact_rows_scanned(delta, *prop.exact_work(delta), vals, _CHUNK, args)
+    scanned(delta, *work(delta), vals, _CHUNK, args)
     scan.rows_done()
 
 
