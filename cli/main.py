@@ -15,7 +15,7 @@ from typing import List, Optional
 
 import typer
 
-from . import render
+from screwerr.cli import render
 
 app = typer.Typer(add_completion=False, no_args_is_help=True,
                   help="Monte Carlo tolerance analysis of robot mechanisms "
@@ -121,7 +121,7 @@ def validate(config: Path = typer.Argument(..., help="config YAML file"),
 def fit(designation: List[str] = typer.Argument(..., help='"40 H7/g6" or 40 H7 g6'),
         json_: bool = typer.Option(False, "--json", help="print JSON")) -> None:
     """ISO 286 limit deviations (um) of a hole/shaft fit and its clearance range."""
-    from screwerr.iso286 import parse_fit
+    from screwerr.maths.iso286 import parse_fit
 
     f = parse_fit(" ".join(designation))
     if json_:
@@ -144,7 +144,7 @@ def sweep(config: Path = typer.Argument(..., help="config YAML file with a sweep
           ) -> None:
     """Run every point of the config's sweep: grid; one summary row per point."""
     from screwerr.errors import InputError
-    from screwerr.results import write_text
+    from screwerr.results.writers import write_text
     from screwerr.sweep import junit_xml, plan_sweep, run_sweep
 
     if workers < 0:
@@ -163,7 +163,7 @@ def sweep(config: Path = typer.Argument(..., help="config YAML file with a sweep
 @_guard
 def show(results_dir: Path = typer.Argument(..., help="a results directory")) -> None:
     """Print a finished run's summary again."""
-    from screwerr.results import read_run
+    from screwerr.results.writers import read_run
 
     rec = read_run(results_dir)
     render.run_summary(rec, str(results_dir))
@@ -176,7 +176,7 @@ def plot(results_dir: Path = typer.Argument(..., help="a run or sweep results di
                                             "(default: the results directory)")) -> None:
     """PNG figures: errors along the trajectory, the cloud at the worst pose, the
     contributor Pareto chart; for a sweep, statistics against the swept values."""
-    from screwerr.plots import plot_results
+    from screwerr.products.plots import plot_results
 
     for p in plot_results(results_dir, out):
         render.out.print(f"wrote {p}")

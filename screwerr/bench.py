@@ -84,8 +84,8 @@ output: {cloud: {samples: 100}}
 
 
 def _plan(tmp: Path, samples: int, model: str, config: str = CONFIG):
-    from .config import load_config
-    from .study import prepare
+    from screwerr.config import load_config
+    from screwerr.study import prepare
 
     path = tmp / "bench.yaml"
     path.write_text(config)
@@ -97,8 +97,8 @@ def _pipeline(plan, workers: int, with_stats: bool = True) -> float:
     """Sampling + propagation (+ per-pose statistics), no files; returns seconds."""
     from threadpoolctl import threadpool_limits
 
-    from .stats import PoseStats
-    from .study import iterate_blocks
+    from screwerr.statistics.streaming import PoseStats
+    from screwerr.study import iterate_blocks
 
     stats = PoseStats(plan.propagator.n_poses, plan.columns, n_samples_total=plan.samples)
     with threadpool_limits(1):
@@ -117,8 +117,9 @@ def _pipeline(plan, workers: int, with_stats: bool = True) -> float:
 
 def _baseline(plan, n_samples: int) -> float:
     """Per-sample Python loop: perturbed 4x4 chain per pose; returns seconds."""
-    from . import lie, sampling
-    from .study import _param_slices
+    from screwerr.maths import lie
+    from screwerr.sampling import blocks as sampling
+    from screwerr.study import _param_slices
 
     params = plan.params
     u = sampling.uniforms(plan.seed, "random", 0, n_samples, len(params))
@@ -153,8 +154,9 @@ def _delta_baseline(plan, n_samples: int) -> float:
     pose, analytic Jacobian, MINPACK hybrid method at xtol 1e-13."""
     from scipy.optimize import root
 
-    from . import lie, sampling
-    from .study import _param_slices
+    from screwerr.maths import lie
+    from screwerr.sampling import blocks as sampling
+    from screwerr.study import _param_slices
 
     params = plan.params
     u = sampling.uniforms(plan.seed, "random", 0, n_samples, len(params))
@@ -227,7 +229,7 @@ def _delta_rows(tmp: Path, sizes, workers: int, repeats: int) -> tuple[list[dict
 
 def _memory(tmp: Path, samples: int) -> float:
     """Peak traced memory (MiB) of a full run with the cloud subsampled to 100 samples."""
-    from .study import run
+    from screwerr.study import run
 
     plan = _plan(tmp, samples, "exact")
     tracemalloc.start()
@@ -247,8 +249,8 @@ def main(argv=None) -> int:
     ap.add_argument("--repeats", type=int, default=5,
                     help="timed runs per row; the median is reported (default 5)")
     args = ap.parse_args(argv)
-    from . import kernels
-    from .study import versions
+    from screwerr.propagation import serial_kernels as kernels
+    from screwerr.study import versions
 
     kernels.warm_up()
     sizes = [10**5, 10**6] if args.quick else [10**6, 10**7]

@@ -1,7 +1,7 @@
 """One study: config -> mechanism + sources + trajectory -> blocks -> statistics -> files.
 
 ``prepare`` does every check that can fail on bad input (so nothing is written for it);
-``run`` samples in fixed blocks (see :mod:`screwerr.sampling`), propagates them on
+``run`` samples in fixed blocks (see :mod:`screwerr.sampling.blocks`), propagates them on
 ``workers`` threads, which scan each block into the statistics as it is computed; the
 block summaries are folded in block order (so numbers do not depend on the worker count
 or batch size) and the results directory is written.
@@ -25,18 +25,21 @@ import numpy as np
 
 from numba import njit
 
-from . import __version__, kernels, lie, sampling
-from .checks import evaluate_checks
-from .capability import Q_HIGH, Q_LOW, Q_MID, capability
-from .contributions import contributions, long_table as contrib_table, ranking, \
+from screwerr import __version__
+from screwerr.propagation import serial_kernels as kernels
+from screwerr.maths import lie
+from screwerr.sampling import blocks as sampling
+from screwerr.products.checks import evaluate_checks
+from screwerr.products.capability import Q_HIGH, Q_LOW, Q_MID, capability
+from screwerr.products.contributions import contributions, long_table as contrib_table, ranking, \
     ranking_by_source
-from .worstcase import worst_case
-from .errors import InputError
-from .mechanisms import serial
-from .propagate import COLUMNS, SerialPropagator
-from .sources import ScrewMap, build_sources
-from .stats import scan_rows
-from .trajectory import from_config as trajectory_from_config
+from screwerr.products.worstcase import worst_case
+from screwerr.errors import InputError
+from screwerr.model.mechanisms import serial
+from screwerr.propagation.serial import COLUMNS, SerialPropagator
+from screwerr.model.sources import ScrewMap, build_sources
+from screwerr.statistics.streaming import scan_rows
+from screwerr.trajectory.joint import from_config as trajectory_from_config
 
 # rows per product chunk; a multiple of stats.RUN, as scanned row ranges must start at
 # run boundaries (tests check it)
@@ -174,10 +177,10 @@ def _prepare_parallel(cfg):
     The trajectory gives tool poses (the platform frame unless ``tool:`` is set); for
     mechanisms that take tool points (the spherical gearshift) only their positions.
     An unreachable or singular pose is bad input (ConfigError at ``trajectory``)."""
-    from .errors import ConfigError
-    from .parallel import ParallelPropagator, PoseError
-    from .platform_trajectory import from_config as platform_trajectory
-    from .sources.parallel import build_parallel_sources
+    from screwerr.errors import ConfigError
+    from screwerr.propagation.closure import ParallelPropagator, PoseError
+    from screwerr.trajectory.platform import from_config as platform_trajectory
+    from screwerr.model.sources.limbs import build_parallel_sources
 
     mech = cfg.mechanism.model()
     sources = build_parallel_sources(cfg.tolerances, mech)
@@ -198,7 +201,7 @@ def build_copula(cfg, params) -> sampling.GaussianCopula:
     that are not sampled parameters or parameters in two groups."""
     import difflib
 
-    from .errors import ConfigError
+    from screwerr.errors import ConfigError
 
     names = [p.name for p in params]
     groups, seen = [], {}
@@ -228,7 +231,7 @@ def _block(plan: Plan, b: int, start: int, stop: int, out: np.ndarray | None = N
     """Sample and propagate one block: returns (x params, values (S, P, C)).
 
     ``out`` (at least (S, P, C)) is filled when given (a recycled buffer).  ``scan`` (a
-    :class:`~screwerr.stats.BlockScan` of ``out``) gets the rows: the serial exact and
+    :class:`~screwerr.statistics.streaming.BlockScan` of ``out``) gets the rows: the serial exact and
     the first-order models scan each chunk of ``_CHUNK`` samples as they fill it, while
     it is in cache; the others fill the whole block, then scan it.
     """
@@ -279,7 +282,7 @@ def _scanned_block(model, scanned, work, delta: np.ndarray, vals: np.ndarray,
 @njit(cache=True, nogil=True)
 def _linear_rows_scanned(delta, A, T, B, G, vals, chunk, args):  # pragma: no cover
     """:func:`kernels.linear_rows`, each chunk scanned into the statistics
-    (:func:`~screwerr.stats.scan_rows`) while in cache."""
+    (:func:`~screwerr.statistics.streaming.scan_rows`) while in cache."""
     kernels.linear_start(delta, A, T)
     for i0 in range(0, vals.shape[0], chunk):
         i1 = min(vals.shape[0], i0 + chunk)
@@ -345,7 +348,7 @@ def _param_slices(plan: Plan) -> list[slice]:
 
 def iterate_blocks(plan: Plan, workers: int = 1, on_block=None, blocks=None, stats=None):
     """Compute every block on ``workers`` threads; yield what ``on_block`` makes of each,
-    in block order.  With ``stats`` (a :class:`~screwerr.stats.PoseStats` for the error
+    in block order.  With ``stats`` (a :class:`~screwerr.statistics.streaming.PoseStats` for the error
     columns) every block is scanned into it as it is computed, and each item yielded is
     ``(block summary, what on_block made)``: the caller folds the summaries, in order.
 
@@ -425,7 +428,7 @@ def _rounds(plan: Plan) -> list[tuple[int, int]]:
 
 def _p99_widths(stats, n: int, plan: Plan) -> dict[str, float | None]:
     """Widest 95 % interval of the per-pose p99 along the trajectory, per norm column."""
-    from .stats import quantile_interval
+    from screwerr.statistics.streaming import quantile_interval
 
     iv = quantile_interval(stats, 0.99, n, plan.norm_columns)
     out = {}
@@ -438,7 +441,7 @@ def _p99_widths(stats, n: int, plan: Plan) -> dict[str, float | None]:
 def _warm_up(plan: Plan, workers: int) -> float:
     """Compile every kernel the run will call (numba; cached on disk after the first
     run) on a tiny block of the real shapes, so that timings measure the run itself."""
-    from .stats import PoseStats
+    from screwerr.statistics.streaming import PoseStats
 
     t0 = time.perf_counter()
     n = min(plan.samples, 4)
@@ -461,9 +464,9 @@ def run(plan: Plan, *, workers: int = 1,
     """Run a prepared study and write its results directory; returns the run record."""
     import pyarrow as pa
 
-    from .results import ParquetStreamWriter, units_from_columns, write_csv, write_json, \
+    from screwerr.results.writers import ParquetStreamWriter, units_from_columns, write_csv, write_json, \
         write_parquet, write_xlsx
-    from .stats import PoseStats, quantile_interval, trajectory_extremes
+    from screwerr.statistics.streaming import PoseStats, quantile_interval, trajectory_extremes
 
     t_start = time.perf_counter()
     started = datetime.now(timezone.utc).isoformat(timespec="seconds")

@@ -14,9 +14,9 @@ import json
 import xml.etree.ElementTree as ET
 from pathlib import Path
 
-from .config import load_config
-from .errors import ConfigError, InputError
-from .study import prepare, run
+from screwerr.config import load_config
+from screwerr.errors import ConfigError, InputError
+from screwerr.study import prepare, run
 
 HEADLINE = [("dpos_mm", "p99"), ("dpos_mm", "max"), ("drot_rad", "p99"),
             ("drot_rad", "max")]
@@ -54,7 +54,7 @@ def run_sweep(base, points, out_root: Path, *, workers: int = 1, progress=None) 
     """Run every planned point; write sweep.parquet, sweep.csv, sweep.json."""
     import pandas as pd
 
-    from .results import units_from_columns, write_csv, write_json, write_parquet
+    from screwerr.results.writers import units_from_columns, write_csv, write_json, write_parquet
 
     rows, records = [], []
     check_texts = [c.text for c in base.checks]

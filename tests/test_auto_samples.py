@@ -10,7 +10,7 @@ import pandas as pd
 from scipy.stats import binom
 from typer.testing import CliRunner
 
-from cli.main import app
+from screwerr.cli.main import app
 
 ROOT = Path(__file__).resolve().parents[1]
 FITS = ROOT / "configs" / "fits-study.yaml"

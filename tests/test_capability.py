@@ -11,8 +11,8 @@ import pytest
 from scipy import stats
 from typer.testing import CliRunner
 
-from cli.main import app
-from screwerr.capability import exact_interval, percentile_cpk
+from screwerr.cli.main import app
+from screwerr.products.capability import exact_interval, percentile_cpk
 
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -6,7 +6,7 @@ import math
 
 import pytest
 
-from screwerr.checks import COLUMNS, STATS, Check, evaluate_checks, parse_check
+from screwerr.products.checks import COLUMNS, STATS, Check, evaluate_checks, parse_check
 
 
 def test_parse():

@@ -11,7 +11,7 @@ import pyarrow.parquet as pq
 import pytest
 from typer.testing import CliRunner
 
-from cli.main import app
+from screwerr.cli.main import app
 
 # pandas < 3 parses CSV floats lossily unless asked; pandas 3 is exact and deprecates the flag
 EXACT_CSV = {} if int(pd.__version__.split(".")[0]) >= 3 else {"float_precision": "round_trip"}
@@ -338,7 +338,7 @@ def test_the_compiled_first_order_block_is_the_propagator_s_model(tmp_path, conf
     the propagator's ``linear`` values to rounding, with and without merged factors, and
     its statistics are those of the values it wrote."""
     from screwerr.config import load_config
-    from screwerr.stats import PoseStats
+    from screwerr.statistics.streaming import PoseStats
     import screwerr.study as study
 
     plan = study.prepare(load_config(ROOT / "configs" / config), samples=3000,
@@ -370,7 +370,7 @@ def test_the_compiled_exact_block_is_the_propagator_s_model(tmp_path):
     """The engine's one-call exact block gives the propagator's exact values (to a few
     ulps: the insert twists come from another BLAS binding) and scans what it wrote."""
     from screwerr.config import load_config
-    from screwerr.stats import PoseStats
+    from screwerr.statistics.streaming import PoseStats
     import screwerr.study as study
 
     plan = study.prepare(load_config(ROOT / "configs" / "seed000-arm.yaml"), samples=3000,

@@ -15,12 +15,12 @@ import yaml
 from screwerr.config import (ActuationTolerance, ClearanceTolerance, Config, DHTolerance,
                              FileTrajectory, JointLinear, JointWaypoints, TwistTolerance,
                              config_json_schema, load_config, validate_config)
-from screwerr.distributions import Dist
+from screwerr.sampling.distributions import Dist
 from screwerr.errors import ConfigError
 
 DEG = math.pi / 180
-HAVE_ISO286 = importlib.util.find_spec("screwerr.iso286") is not None
-needs_iso286 = pytest.mark.skipif(not HAVE_ISO286, reason="screwerr.iso286 not written yet")
+HAVE_ISO286 = importlib.util.find_spec("screwerr.maths.iso286") is not None
+needs_iso286 = pytest.mark.skipif(not HAVE_ISO286, reason="screwerr.maths.iso286 not written yet")
 
 # SPEC.md's example config, verbatim
 SPEC_EXAMPLE = """\
@@ -587,7 +587,7 @@ def test_negative_tolerance(tmp_path):
 @needs_iso286
 def test_impossible_fit(tmp_path):
     from screwerr.errors import FitError
-    from screwerr.iso286 import parse_fit
+    from screwerr.maths.iso286 import parse_fit
     with pytest.raises(FitError) as fit_error:
         parse_fit("40 H7/q6")
     text = SPEC_EXAMPLE.replace('fit: "40 H7/g6"', 'fit: "40 H7/q6"')

@@ -4,10 +4,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from screwerr.contributions import (OUTPUTS, contributions, long_table, ranking,
+from screwerr.products.contributions import (OUTPUTS, contributions, long_table, ranking,
                                     ranking_by_source, shares)
-from screwerr.distributions import Dist
-from screwerr.propagate import SerialPropagator
+from screwerr.sampling.distributions import Dist
+from screwerr.propagation.serial import SerialPropagator
 
 from test_serial import ALL, Q, delta_of, entry, puma_dh, sample, sources_for
 

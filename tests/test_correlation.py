@@ -8,7 +8,7 @@ import numpy as np
 import pandas as pd
 from typer.testing import CliRunner
 
-from cli.main import app
+from screwerr.cli.main import app
 
 ROOT = Path(__file__).resolve().parents[1]
 PUMA = ROOT / "configs" / "puma560.yaml"

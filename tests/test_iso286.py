@@ -1,4 +1,4 @@
-"""Tests of screwerr.iso286 against published ISO 286-1/286-2 table values."""
+"""Tests of screwerr.maths.iso286 against published ISO 286-1/286-2 table values."""
 
 from __future__ import annotations
 
@@ -8,9 +8,9 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from screwerr import iso286
+from screwerr.maths import iso286
 from screwerr.errors import FitError, ScrewerrError
-from screwerr.iso286 import (
+from screwerr.maths.iso286 import (
     GRADES,
     HOLE_LETTERS,
     SHAFT_LETTERS,

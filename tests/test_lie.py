@@ -1,4 +1,4 @@
-"""Tests of screwerr.lie: conventions, exactness at tiny angles and near pi, batching, shapes."""
+"""Tests of screwerr.maths.lie: conventions, exactness at tiny angles and near pi, batching, shapes."""
 
 from __future__ import annotations
 
@@ -13,7 +13,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy.spatial.transform import Rotation
 
-from screwerr import lie
+from screwerr.maths import lie
 
 EPS = np.finfo(float).eps
 PI = np.pi

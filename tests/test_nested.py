@@ -9,7 +9,7 @@ import numpy as np
 import pandas as pd
 from typer.testing import CliRunner
 
-from cli.main import app
+from screwerr.cli.main import app
 from screwerr.study import iso9283_block
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -16,14 +16,15 @@ from hypothesis import given, settings, strategies as st
 from scipy import stats as sps
 from typer.testing import CliRunner
 
-from cli.main import app
-from screwerr import lie, sampling
+from screwerr.cli.main import app
+from screwerr.maths import lie
+from screwerr.sampling import blocks as sampling
 from screwerr.config import load_config
 from screwerr.errors import ConfigError
-from screwerr.mechanisms import parallel as pm
-from screwerr.parallel import (ParallelPropagator, _length_scale, distance_actuator,
+from screwerr.model.mechanisms import limbs as pm
+from screwerr.propagation.closure import (ParallelPropagator, _length_scale, distance_actuator,
                                limb_ik, limb_state)
-from screwerr.sources.parallel import BallClearanceSource
+from screwerr.model.sources.limbs import BallClearanceSource
 from screwerr.study import _block, _param_slices, prepare, run
 
 runner = CliRunner()
@@ -504,8 +505,8 @@ def test_singular_gough_stewart_pose_exits_2(tmp_path):
 def test_rupu_inverse_kinematics_singularity_is_reported():
     # seed 002's singular case 2: the platform anchor right above the swing axis, so the
     # swing actuator does nothing there (its limb's joints lose rank)
-    from screwerr.mechanisms import parallel as pm
-    from screwerr.parallel import ParallelPropagator, PoseError
+    from screwerr.model.mechanisms import limbs as pm
+    from screwerr.propagation.closure import ParallelPropagator, PoseError
 
     mech = pm.rupu(150, 50, 50, 120)
     ok = ParallelPropagator(mech, [], lie.trans(0.0, 0.0, 120.0)[None])
@@ -526,9 +527,9 @@ def test_pin_clearance_on_a_spherical_mechanism_is_refused(tmp_path):
 def test_far_solutions_count_as_not_converged():
     # a huge actuation error: Newton may converge to another assembly mode far away;
     # the kernel and the generic solver both refuse such poses
-    from screwerr.mechanisms import parallel as pm
-    from screwerr.parallel import ParallelPropagator
-    from screwerr.sources.parallel import ParallelScrew
+    from screwerr.model.mechanisms import limbs as pm
+    from screwerr.propagation.closure import ParallelPropagator
+    from screwerr.model.sources.limbs import ParallelScrew
 
     mech = pm.delta(200, 50, 400, 950, 40, 40)
 
@@ -654,7 +655,7 @@ def _generic_gs_config(with_home: bool) -> dict:
 def test_generic_limbs_match_the_gough_stewart_front_end(tmp_path):
     """The same platform as U-P-S limbs of kind: parallel and as the gough-stewart front
     end: the same leg-length errors give the same platform errors."""
-    from screwerr.sources.parallel import ParallelScrew
+    from screwerr.model.sources.limbs import ParallelScrew
 
     gen = _plan(tmp_path, yaml.safe_dump(_generic_gs_config(False), sort_keys=False),
                 "g.yaml").propagator
@@ -684,7 +685,7 @@ def test_generic_prismatic_home_is_the_joint_value_at_home(tmp_path):
 def test_a_limb_with_two_actuators_is_not_a_distance_limb():
     # an actuated arm and an actuated leg around one distance: one equation cannot fix
     # both commands, so the limb goes to the full-closure solver
-    from screwerr.mechanisms.parallel import LimbBuilder
+    from screwerr.model.mechanisms.limbs import LimbBuilder
 
     def limb(leg_actuated: bool):
         b = LimbBuilder("l")

@@ -10,11 +10,11 @@ import numpy as np
 import pytest
 from pydantic import ValidationError
 
-from screwerr import lie
+from screwerr.maths import lie
 from screwerr.config._fields import CONTEXT, Context
 from screwerr.config.platform import CartesianGrid, CartesianPath
 from screwerr.errors import ConfigError, InputError
-from screwerr.platform_trajectory import (PlatformTrajectory, arc_geometry, from_config,
+from screwerr.trajectory.platform import (PlatformTrajectory, arc_geometry, from_config,
                                           read_pose_file)
 
 DEG = math.pi / 180

@@ -1,4 +1,4 @@
-"""Atomic writers and readers of the results directory (screwerr.results)."""
+"""Atomic writers and readers of the results directory (screwerr.results.writers)."""
 
 from __future__ import annotations
 
@@ -13,9 +13,9 @@ import pyarrow.parquet as pq
 import pytest
 
 import screwerr
-from screwerr import results
+from screwerr.results import writers as results
 from screwerr.errors import InputError
-from screwerr.results import (ParquetStreamWriter, cleanup_temp_files, read_metadata,
+from screwerr.results.writers import (ParquetStreamWriter, cleanup_temp_files, read_metadata,
                               read_run, units_from_columns, write_csv, write_json,
                               write_parquet)
 

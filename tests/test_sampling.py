@@ -7,8 +7,8 @@ import pytest
 from scipy import stats
 from scipy.stats import qmc
 
-from screwerr import sampling
-from screwerr.distributions import Dist
+from screwerr.sampling import blocks as sampling
+from screwerr.sampling.distributions import Dist
 
 U = (np.arange(1, 200) - 0.5) / 199
 
@@ -80,7 +80,7 @@ def test_compiled_inverse_cdfs_match_the_reference():
 def test_vectorised_normal_quantile_is_bitwise_the_scalar_one():
     """The two-pass ndtri (central branch vectorised, tails one by one) gives bit for bit
     what AS 241 gives value by value, on both sides of the 0.425 branch point."""
-    from screwerr.sampling import _ndtri, _ndtri_into
+    from screwerr.sampling.blocks import _ndtri, _ndtri_into
     import numba
 
     @numba.njit

@@ -7,11 +7,11 @@ from types import SimpleNamespace as NS
 import numpy as np
 import pytest
 
-from screwerr import lie
-from screwerr.distributions import Dist
-from screwerr.mechanisms import serial
-from screwerr.propagate import SerialPropagator, error_columns
-from screwerr.sources import build_sources
+from screwerr.maths import lie
+from screwerr.sampling.distributions import Dist
+from screwerr.model.mechanisms import serial
+from screwerr.propagation.serial import SerialPropagator, error_columns
+from screwerr.model.sources import build_sources
 
 from arms import (PUMA, TOOL_Z, dh_forward, dh_joints, expm_twist, local_frames_from_dh,
                   mdh_forward, poe_forward, poe_from_dh, rz, tr)
@@ -121,7 +121,7 @@ def delta_of(sources, x):
 
 
 def sample(sources, n, seed=0):
-    from screwerr import sampling
+    from screwerr.sampling import blocks as sampling
 
     dists = [p.dist for s in sources for p in s.params]
     u = sampling.uniforms(seed, "random", 0, n, len(dists))
@@ -428,7 +428,7 @@ def test_screws_that_act_alike_are_merged_without_changing_the_first_order_model
     err = np.abs(lin[..., [0, 1, 2, 4, 5, 6]] - G)
     assert (err <= 8 * np.finfo(float).eps * scale).all()
     # a row 1e-9 (relative) off a multiple of another is a screw of its own
-    from screwerr.propagate import _merged
+    from screwerr.propagation.serial import _merged
 
     off = J[0] * 3.0
     off[0] += 1e-9 * np.linalg.norm(J[0])
@@ -440,7 +440,7 @@ def test_screws_that_act_alike_are_merged_without_changing_the_first_order_model
 def test_screw_map_is_the_concatenated_screw_coordinates():
     """The engine's one-pass map (identity sources gathered, the others into their own
     columns) equals each source's ``screw_coords`` side by side."""
-    from screwerr.sources import ScrewMap
+    from screwerr.model.sources import ScrewMap
 
     chain = puma_dh()
     srcs = _mixed(chain)

@@ -8,10 +8,10 @@ from types import SimpleNamespace as NS
 import numpy as np
 from hypothesis import given, settings, strategies as st
 
-from screwerr.distributions import Dist
-from screwerr.mechanisms import serial
-from screwerr.propagate import SerialPropagator
-from screwerr.sources import build_sources
+from screwerr.sampling.distributions import Dist
+from screwerr.model.mechanisms import serial
+from screwerr.propagation.serial import SerialPropagator
+from screwerr.model.sources import build_sources
 
 from arms import dh_forward
 
@@ -47,7 +47,7 @@ def entries(joints):
 
 
 def delta_for(srcs, rng, n):
-    from screwerr import sampling
+    from screwerr.sampling import blocks as sampling
 
     dists = [p.dist for s in srcs for p in s.params]
     x = sampling.sample_params(dists, rng.random((n, len(dists))))

@@ -1,4 +1,4 @@
-"""Streaming per-pose statistics (screwerr.stats)."""
+"""Streaming per-pose statistics (screwerr.statistics.streaming)."""
 
 from __future__ import annotations
 
@@ -8,7 +8,7 @@ import math
 import numpy as np
 import pytest
 
-from screwerr.stats import QUANTILES, STATS, PoseStats, trajectory_extremes
+from screwerr.statistics.streaming import QUANTILES, STATS, PoseStats, trajectory_extremes
 
 COLS = ["dx_mm", "dpos_mm", "rz_rad"]
 
@@ -577,7 +577,7 @@ def test_pose_slices_and_other_layouts_give_bitwise_the_same_result():
 def test_a_block_scanned_in_row_ranges_is_bitwise_the_whole_block():
     """What the engine does (rows scanned as they are computed, in ranges that start at
     multiples of RUN) changes nothing, also with a mask, NaN and a pose that starts late."""
-    from screwerr.stats import RUN
+    from screwerr.statistics.streaming import RUN
 
     rng = np.random.default_rng(11)
     x = rng.standard_normal((3000, 6, 3)) * 1e-3 + 0.2
@@ -602,7 +602,7 @@ def test_a_block_scanned_in_row_ranges_is_bitwise_the_whole_block():
 
 
 def test_scanner_misuse_is_refused():
-    from screwerr.stats import RUN
+    from screwerr.statistics.streaming import RUN
 
     s = PoseStats(2, COLS, n_samples_total=4096, exact_limit=0)
     block = np.zeros((1024, 2, 3))
@@ -664,7 +664,7 @@ def test_bins_with_more_than_2_15_values_keep_their_counts():
 
 
 def test_the_engine_s_chunks_start_at_run_boundaries():
-    from screwerr import kernels
-    from screwerr.stats import RUN
+    from screwerr.propagation import serial_kernels as kernels
+    from screwerr.statistics.streaming import RUN
 
     assert kernels.CHUNK % RUN == 0

@@ -10,7 +10,7 @@ import pandas as pd
 import pytest
 from typer.testing import CliRunner
 
-from cli.main import app
+from screwerr.cli.main import app
 from screwerr.config.schema import Sweep
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -9,7 +9,7 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 from screwerr.errors import UnitError
-from screwerr.units import (ANGLE_UNITS, LENGTH_UNITS, from_library, parse_band,
+from screwerr.maths.units import (ANGLE_UNITS, LENGTH_UNITS, from_library, parse_band,
                             parse_quantity, to_library, unit_names)
 
 DEG = math.pi / 180

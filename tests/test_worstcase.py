@@ -6,7 +6,7 @@ import itertools
 
 import numpy as np
 
-from screwerr.worstcase import component_extremes, max_norm, support
+from screwerr.products.worstcase import component_extremes, max_norm, support
 
 RNG = np.random.default_rng(7)
 
@@ -120,7 +120,7 @@ def test_worstcase_file_bounds_every_first_order_sample(tmp_path):
     import pandas as pd
     from typer.testing import CliRunner
 
-    from cli.main import app
+    from screwerr.cli.main import app
 
     root = Path(__file__).resolve().parents[1]
     out = tmp_path / "o"

@@ -4,9 +4,9 @@
 or raises :class:`~screwerr.errors.ConfigError` naming the file, key path and line.
 """
 
-from .loader import (apply_overrides, config_json_schema, load_config, parse_override,
+from screwerr.config.loader import (apply_overrides, config_json_schema, load_config, parse_override,
                      read_yaml, validate_config)
-from .schema import (ActuationTolerance, ClearanceTolerance, Cloud, Config, DHTolerance,
+from screwerr.config.schema import (ActuationTolerance, ClearanceTolerance, Cloud, Config, DHTolerance,
                      FileTrajectory, HoleDeviations, Joint, JointLinear, JointWaypoints,
                      Mechanism, Output, Placement, Sampling, SerialMechanism,
                      ShaftDeviations, Tolerance, ToleranceValue, Trajectory, TwistTolerance,

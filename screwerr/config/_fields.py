@@ -25,8 +25,8 @@ from pydantic import (BaseModel, ConfigDict, PlainSerializer, PlainValidator, co
                       model_validator)
 from pydantic_core import PydanticCustomError
 
-from ..errors import UnitError
-from ..units import describe, parse_band, parse_quantity
+from screwerr.errors import UnitError
+from screwerr.maths.units import describe, parse_band, parse_quantity
 
 ERROR_TYPE = "screwerr"
 
@@ -339,5 +339,5 @@ class Placement(Model):
 
     def matrix(self):
         """The placement as a transform, (4, 4)."""
-        from ..mechanisms.serial import _placement
+        from screwerr.model.mechanisms.serial import _placement
         return _placement(self)

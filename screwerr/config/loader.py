@@ -18,10 +18,10 @@ from typing import Any, Mapping, Sequence
 import yaml
 from pydantic import ValidationError
 
-from ..errors import ConfigError, ScrewerrError
-from ..units import describe
-from ._fields import ERROR_TYPE, did_you_mean
-from .schema import Config
+from screwerr.errors import ConfigError, ScrewerrError
+from screwerr.maths.units import describe
+from screwerr.config._fields import ERROR_TYPE, did_you_mean
+from screwerr.config.schema import Config
 
 __all__ = ["load_config", "validate_config", "parse_override", "apply_overrides",
            "config_json_schema", "read_yaml"]

@@ -1,6 +1,6 @@
 """Config models of platform-pose trajectories (parallel mechanisms).
 
-``cartesian-grid`` and ``cartesian-path`` (see :mod:`screwerr.platform_trajectory` for the
+``cartesian-grid`` and ``cartesian-path`` (see :mod:`screwerr.trajectory.platform` for the
 poses they give); a platform-pose ``file`` uses the schema's ``FileTrajectory``.  Values
 are in library units (mm, rad, s) once validated.  This module must not import
 :mod:`.schema` (which imports it).
@@ -14,9 +14,9 @@ import numpy as np
 from pydantic import PlainSerializer, PlainValidator, model_validator
 from typing_extensions import TypedDict
 
-from ..platform_trajectory import MAX_POSES, arc_geometry
-from ..units import describe
-from ._fields import (Model, NumOrStr, PosInt, PositiveTime, Problem, Vec3, Vec3Angle,
+from screwerr.trajectory.platform import MAX_POSES, arc_geometry
+from screwerr.maths.units import describe
+from screwerr.config._fields import (Model, NumOrStr, PosInt, PositiveTime, Problem, Vec3, Vec3Angle,
                       Vec3Length, _plain, _vec3_angle, _vec3_length, fail, integer, quantity,
                       unknown, unknown_key_message)
 

@@ -1,7 +1,7 @@
 """The config file as typed models (pydantic v2), resolved into library units.
 
 Every model forbids unknown keys.  After validation all numbers are floats in mm, rad and
-s, tolerance values are :class:`~screwerr.distributions.Dist` objects, and entries that
+s, tolerance values are :class:`~screwerr.sampling.distributions.Dist` objects, and entries that
 act on joints carry the resolved ``joint_list``.  Validate a whole :class:`Config` (use
 :func:`screwerr.config.load_config` for files): tolerance and trajectory entries are
 resolved against the mechanism and the ``units:`` of the same config.
@@ -25,20 +25,20 @@ import numpy as np
 from pydantic import (BaseModel, ConfigDict, Field, PlainSerializer, PlainValidator, PrivateAttr,
                       ValidationInfo, field_serializer, field_validator, model_validator)
 
-from ..checks import Check, parse_check
-from ..distributions import KINDS as DIST_KINDS
-from ..distributions import Dist
-from ..errors import ScrewerrError
-from ..units import ANGLE_UNITS, LENGTH_UNITS, describe
-from ._fields import (CONTEXT, Angle, Context, Frequency, Length, NonNegInt, NonNegLength,
+from screwerr.products.checks import Check, parse_check
+from screwerr.sampling.distributions import KINDS as DIST_KINDS
+from screwerr.sampling.distributions import Dist
+from screwerr.errors import ScrewerrError
+from screwerr.maths.units import ANGLE_UNITS, LENGTH_UNITS, describe
+from screwerr.config._fields import (CONTEXT, Angle, Context, Frequency, Length, NonNegInt, NonNegLength,
                       NumOrStr, PosInt, PositiveTime, Problem, Screw, Text, Vec3,
                       Vec3Length, _plain, band, context, fail, names_short,
                       quantity, raise_problem, text, unknown, unknown_key_message)
-from ._fields import Model as _Model
-from ._fields import Placement
-from .parallel import (DeltaMechanism, GenericParallelMechanism, GoughStewartMechanism,
+from screwerr.config._fields import Model as _Model
+from screwerr.config._fields import Placement
+from screwerr.config.limbs import (DeltaMechanism, GenericParallelMechanism, GoughStewartMechanism,
                        RupuMechanism, Spherical2Mechanism)
-from .platform import CartesianGrid, CartesianPath
+from screwerr.config.platform import CartesianGrid, CartesianPath
 
 __all__ = [
     "Units", "Placement", "Joint", "SerialMechanism", "Mechanism",
@@ -690,11 +690,11 @@ class ClearanceTolerance(_JointEntry):
                  "use value: for a fixed clearance", "distribution")
         if forms[0] == "fit":
             try:
-                from ..iso286 import parse_fit
+                from screwerr.maths.iso286 import parse_fit
             except ImportError:
-                fail("ISO 286 fits are not available (screwerr.iso286 is missing); give "
+                fail("ISO 286 fits are not available (screwerr.maths.iso286 is missing); give "
                      "hole: and shaft: deviations instead", "fit")
-            from ..errors import FitError
+            from screwerr.errors import FitError
             try:
                 fit = parse_fit(self.fit)
             except FitError as exc:
@@ -1113,13 +1113,13 @@ class Nested(_Model):
 
 
 def _int2(v: Any) -> int:
-    from ._fields import integer
+    from screwerr.config._fields import integer
 
     return integer(v, 2)
 
 
 def _samples(v: Any) -> int | str:
-    from ._fields import integer
+    from screwerr.config._fields import integer
 
     if v == "auto":
         return "auto"
@@ -1161,7 +1161,7 @@ class Sampling(_Model):
 def _cloud_samples(v: Any) -> int | str:
     if v == "all":
         return "all"
-    from ._fields import integer
+    from screwerr.config._fields import integer
     try:
         return integer(v, 0)
     except Problem:
@@ -1207,7 +1207,7 @@ def _spec(v: Any) -> dict[str, float]:
     A bare number is in the column's own unit (mm or rad); a string may carry any length
     or angle unit.  Limits are positive; a signed component's limit applies to |value|.
     """
-    from ..units import parse_quantity
+    from screwerr.maths.units import parse_quantity
 
     if not isinstance(v, dict):
         raise Problem(f"expected a mapping of error columns to limits like "

@@ -13,7 +13,7 @@ and ``t_s`` (P,) in seconds, ``dt`` apart unless a file gives times:
 - ``file``: CSV or Parquet, one row per pose (see :func:`read_pose_file`).
 
 Orientations are roll, pitch, yaw about the fixed x, y, z axes:
-``R = Rz(yaw) Ry(pitch) Rx(roll)`` (:func:`screwerr.lie.rpy_matrix`).
+``R = Rz(yaw) Ry(pitch) Rx(roll)`` (:func:`screwerr.maths.lie.rpy_matrix`).
 """
 
 from __future__ import annotations
@@ -25,9 +25,9 @@ from typing import Any
 
 import numpy as np
 
-from . import lie
-from .errors import ConfigError, InputError
-from .units import ANGLE_UNITS, LENGTH_UNITS, to_library
+from screwerr.maths import lie
+from screwerr.errors import ConfigError, InputError
+from screwerr.maths.units import ANGLE_UNITS, LENGTH_UNITS, to_library
 
 __all__ = ["PlatformTrajectory", "Arc", "arc_geometry", "arc_points", "circle_points",
            "grid_positions", "path_poses", "from_config", "read_pose_file",
@@ -241,7 +241,7 @@ def _column_map(columns: Any, config_file: str | None) -> dict[str, str]:
                           file=config_file, path="trajectory.columns")
     for key, name in columns.items():
         if key not in POSE_COLUMNS:
-            from .config._fields import unknown_key_message
+            from screwerr.config._fields import unknown_key_message
             raise ConfigError(unknown_key_message(key, POSE_COLUMNS), file=config_file,
                               path=f"trajectory.columns.{key}")
         if not isinstance(name, str) or not name:

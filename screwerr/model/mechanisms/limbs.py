@@ -21,7 +21,7 @@ Error *sites* are named slots in a limb; every site is a frame in which a virtua
 A limb that reads ``[one actuated R] - point joint (U or S) - [one actuated P] - S`` with
 rigid links between, and at most one of the two actuators, is a **distance limb**: the closure reduces to one equation, the
 distance between the two joint centres (the rod or leg length), which the fast Newton
-kernel solves (see :mod:`screwerr.parallel`).
+kernel solves (see :mod:`screwerr.propagation.closure`).
 """
 
 from __future__ import annotations
@@ -30,8 +30,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .. import lie
-from .serial import SerialChain, Slot
+from screwerr.maths import lie
+from screwerr.model.mechanisms.serial import SerialChain, Slot
 
 
 def frame_z(axis, point=(0.0, 0.0, 0.0), x_hint=None) -> np.ndarray:

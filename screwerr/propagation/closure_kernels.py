@@ -20,7 +20,7 @@ import math
 import numba as nb
 import numpy as np
 
-from .kernels import chord_angle
+from screwerr.propagation.serial_kernels import chord_angle
 
 
 

@@ -1,6 +1,6 @@
 """Compiled inner loops (numba, ``nogil`` so Python threads run them in parallel).
 
-Each kernel has a plain-numpy twin in :mod:`screwerr.propagate` that the tests compare it
+Each kernel has a plain-numpy twin in :mod:`screwerr.propagation.serial` that the tests compare it
 with.  Output columns, in order: ``dx, dy, dz, dpos`` (mm) and ``rx, ry, rz, drot`` (rad).
 """
 

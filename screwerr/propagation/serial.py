@@ -19,8 +19,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from . import kernels, lie
-from .mechanisms.serial import SerialChain
+from screwerr.propagation import serial_kernels as kernels
+from screwerr.maths import lie
+from screwerr.model.mechanisms.serial import SerialChain
 
 COLUMNS = ["dx_mm", "dy_mm", "dz_mm", "dpos_mm", "rx_rad", "ry_rad", "rz_rad", "drot_rad"]
 

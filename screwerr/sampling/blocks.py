@@ -22,7 +22,7 @@ import numba as nb
 import numpy as np
 from scipy.stats import qmc
 
-from .distributions import Dist
+from screwerr.sampling.distributions import Dist
 
 BLOCK = 1024
 _TINY = 2.0**-54

@@ -2,7 +2,7 @@
 spherical2 | parallel``).
 
 Each model validates its geometry keys (library units, mm and rad) and builds the
-:class:`~screwerr.mechanisms.parallel.ParallelMechanism` once (``model()``), which the
+:class:`~screwerr.model.mechanisms.limbs.ParallelMechanism` once (``model()``), which the
 tolerance entries then resolve their names against.
 """
 
@@ -13,9 +13,9 @@ from typing import Any, ClassVar, Literal, Optional
 import numpy as np
 from pydantic import PrivateAttr, model_validator
 
-from .. import lie
-from ..mechanisms import parallel as pm
-from ._fields import (Angle, Length, Model, NumOrStr, Placement, Problem, Text, Vec3,
+from screwerr.maths import lie
+from screwerr.model.mechanisms import limbs as pm
+from screwerr.config._fields import (Angle, Length, Model, NumOrStr, Placement, Problem, Text, Vec3,
                       Vec3Length, fail, quantity)
 
 class _ParallelBase(Model):

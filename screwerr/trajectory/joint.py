@@ -19,8 +19,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import ConfigError, InputError
-from .units import parse_quantity
+from screwerr.errors import ConfigError, InputError
+from screwerr.maths.units import parse_quantity
 
 
 @dataclass(frozen=True)

@@ -28,7 +28,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .. import lie
+from screwerr.maths import lie
 
 E = np.eye(4)
 # unit screws (w, v) in a slot frame

@@ -29,8 +29,8 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 
-from . import __version__
-from .errors import InputError
+from screwerr import __version__
+from screwerr.errors import InputError
 
 META_KEY = b"screwerr"
 ROW_GROUP_ROWS = 1 << 17          # 131072 rows, ~11 MB for the error cloud's 11 columns

@@ -9,7 +9,7 @@ D–H singularities.
 
 from __future__ import annotations
 
-from .base import Source, add_joint_params
+from screwerr.model.sources.base import Source, add_joint_params
 
 COMPONENTS = ("wx", "wy", "wz", "vx", "vy", "vz")
 

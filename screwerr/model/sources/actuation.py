@@ -6,8 +6,8 @@ Inserted at the joint's ``post`` slot as ``Rz(dq)`` / ``Tz(dq)``, so the exact m
 
 from __future__ import annotations
 
-from ..mechanisms.serial import SCREW
-from .base import Param, Source, VirtualScrew
+from screwerr.model.mechanisms.serial import SCREW
+from screwerr.model.sources.base import Param, Source, VirtualScrew
 
 
 def make(entry, index, chain, label) -> Source:

@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .propagate import COLUMNS
+from screwerr.propagation.serial import COLUMNS
 
 OUTPUTS = [c for c in COLUMNS if c not in ("dpos_mm", "drot_rad")] + ["dpos_mm_ms",
                                                                       "drot_rad_ms"]

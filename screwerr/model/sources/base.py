@@ -1,7 +1,7 @@
 """What every error source is: sampled parameters and the virtual screws they drive.
 
 A source owns ``params`` (scalars with a distribution, sampled by inverse CDF) and
-``screws``: unit twists ``xi`` (w, v) at a :class:`~screwerr.mechanisms.serial.Slot`
+``screws``: unit twists ``xi`` (w, v) at a :class:`~screwerr.model.mechanisms.serial.Slot`
 of the chain.  ``screw_coords`` maps sampled parameters ``(S, n_params)`` to the screw
 magnitudes ``(S, n_screws)`` (mm, rad): the exact model inserts
 ``exp(sum_j delta_j xi_j)`` per source and slot, the first-order model sums
@@ -15,8 +15,8 @@ from dataclasses import dataclass, field
 import numpy as np
 from numba import njit
 
-from ..distributions import Dist
-from ..mechanisms.serial import Slot
+from screwerr.sampling.distributions import Dist
+from screwerr.model.mechanisms.serial import Slot
 
 
 @dataclass(frozen=True)
@@ -72,7 +72,7 @@ def add_joint_params(src: Source, entry, chain, names, *, slot, screw, unit) -> 
     """Per joint of ``entry`` and per listed parameter it gives: one sampled parameter
     ``<kind>.<joint>.<name>_<unit>`` driving one unit screw ``SCREW[screw(name)]`` at the
     joint's slot ``slot(name)``."""
-    from ..mechanisms.serial import SCREW
+    from screwerr.model.mechanisms.serial import SCREW
 
     for jname in entry.joint_list:
         k = chain.joint_index(jname)
@@ -91,7 +91,7 @@ def _label(entry, index: int, kind: str) -> str:
 
 def build_sources(tolerances, chain) -> list[Source]:
     """Sources for every tolerance entry of a serial config, in entry order."""
-    from . import actuation, clearance, dh, twist
+    from screwerr.model.sources import actuation, clearance, dh, twist
 
     makers = {"dh": dh.make, "twist": twist.make, "clearance": clearance.make,
               "actuation": actuation.make}

@@ -18,9 +18,9 @@ import math
 import numpy as np
 from numba import njit
 
-from ..distributions import Dist
-from ..mechanisms.serial import SCREW
-from .base import Param, Source, VirtualScrew
+from screwerr.sampling.distributions import Dist
+from screwerr.model.mechanisms.serial import SCREW
+from screwerr.model.sources.base import Param, Source, VirtualScrew
 
 PHI = Dist.from_band(0.0, 2.0 * math.pi, "uniform")
 

@@ -25,10 +25,11 @@ import threading
 
 import numpy as np
 
-from . import kernels, kernels_parallel, lie
-from .errors import ScrewerrError
-from .mechanisms.parallel import ParallelMechanism
-from .propagate import FactorProgram, Propagator, error_columns
+from screwerr.propagation import serial_kernels as kernels, closure_kernels as kernels_parallel
+from screwerr.maths import lie
+from screwerr.errors import ScrewerrError
+from screwerr.model.mechanisms.limbs import ParallelMechanism
+from screwerr.propagation.serial import FactorProgram, Propagator, error_columns
 
 TOL_MM = 1e-12           # exact model: Newton step below this (mm, and lc * rad)
 GENERIC_TOL_MM = 1e-12   # the same for the generic solver (see _exact_generic)
@@ -263,7 +264,7 @@ class ParallelPropagator(Propagator):
     """Exact and first-order error models of a parallel mechanism along platform poses.
 
     mech: the mechanism; sources: error sources whose screws carry ``targets``
-    (:class:`~screwerr.mechanisms.parallel.Target` lists); X: (P, 4, 4) nominal
+    (:class:`~screwerr.model.mechanisms.limbs.Target` lists); X: (P, 4, 4) nominal
     platform poses (mm).  Same interface as the serial propagator: ``exact``,
     ``linear``, ``jacobian`` (P, 6, m), ``nominal`` (tool poses, P x 4 x 4); plus
     ``q_act`` (P, n_act) the commands and, after ``exact``, its convergence flags.

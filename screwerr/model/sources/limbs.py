@@ -2,7 +2,7 @@
 
 A coordinate of a source (one column of ``delta``) may act in several limbs at once — a
 Delta arm's length error moves the elbows of both rods of its parallelogram — so each
-:class:`ParallelScrew` carries a list of :class:`~screwerr.mechanisms.parallel.Target`
+:class:`ParallelScrew` carries a list of :class:`~screwerr.model.mechanisms.limbs.Target`
 (limb, slot, unit screw).  Where each source acts (see docs/model.md):
 
 - ``structural``: the front-end's sites (Delta: ``R`` along u at the arm axis, ``La``
@@ -23,10 +23,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..distributions import Dist
-from ..mechanisms.parallel import SCREW6, ParallelMechanism, Target
-from .base import Param, Source, _label, finish
-from .clearance import PHI, ClearanceSource
+from screwerr.sampling.distributions import Dist
+from screwerr.model.mechanisms.limbs import SCREW6, ParallelMechanism, Target
+from screwerr.model.sources.base import Param, Source, _label, finish
+from screwerr.model.sources.clearance import PHI, ClearanceSource
 
 Z = Dist.from_band(-1.0, 1.0, "uniform")
 S01 = Dist.from_band(0.0, 1.0, "uniform")

@@ -17,7 +17,7 @@ import math
 import re
 from typing import Any
 
-from .errors import UnitError
+from screwerr.errors import UnitError
 
 __all__ = [
     "KINDS", "LENGTH_UNITS", "ANGLE_UNITS", "TIME_UNITS", "UNITS",

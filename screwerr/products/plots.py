@@ -36,7 +36,7 @@ def _plt():
 
 def plot_results(results_dir: str | Path, out_dir: str | Path | None = None) -> list[Path]:
     """Write the figures of a run or sweep directory; returns the PNG paths."""
-    from .errors import InputError
+    from screwerr.errors import InputError
 
     d = Path(results_dir)
     out = Path(out_dir) if out_dir else d
@@ -54,7 +54,7 @@ def plot_results(results_dir: str | Path, out_dir: str | Path | None = None) -> 
 
 
 def _save(fig, path: Path) -> Path:
-    from .results import atomic_path
+    from screwerr.results.writers import atomic_path
 
     with atomic_path(path) as tmp:
         fig.savefig(tmp, dpi=110, format="png")

@@ -10,8 +10,8 @@ Sampled per joint and parameter from its distribution.
 
 from __future__ import annotations
 
-from ..mechanisms.serial import DH_SCREW
-from .base import Source, add_joint_params
+from screwerr.model.mechanisms.serial import DH_SCREW
+from screwerr.model.sources.base import Source, add_joint_params
 
 UNIT = {"theta": "rad", "d": "mm", "a": "mm", "alpha": "rad", "beta": "rad"}
 ORDER = ("theta", "d", "a", "alpha", "beta")

@@ -1,0 +1,1 @@
+"""Maths: SE(3) and screws (lie), units, ISO 286 fits."""

@@ -1,0 +1,1 @@
+"""What the virtual screws are: mechanisms and error sources."""

@@ -1,0 +1,1 @@
+"""Result products: one module each (what a run reports besides the statistics)."""

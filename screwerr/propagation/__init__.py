@@ -1,0 +1,1 @@
+"""Exact and first-order propagation, compiled kernels beside their engines."""

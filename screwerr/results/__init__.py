@@ -1,0 +1,1 @@
+"""The results directory: atomic writers and readers."""

@@ -1,0 +1,1 @@
+"""Distributions, sample blocks and their random streams."""

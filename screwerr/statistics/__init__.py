@@ -1,0 +1,1 @@
+"""Streaming per-pose statistics."""

@@ -1,0 +1,1 @@
+"""Trajectories: joint values (serial) and platform poses (parallel)."""
