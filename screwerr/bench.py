@@ -98,7 +98,7 @@ def _pipeline(plan, workers: int, with_stats: bool = True) -> float:
     from threadpoolctl import threadpool_limits
 
     from screwerr.statistics.streaming import PoseStats
-    from screwerr.study import iterate_blocks
+    from screwerr.execution.local import iterate_blocks
 
     stats = PoseStats(plan.propagator.n_poses, plan.columns, n_samples_total=plan.samples)
     with threadpool_limits(1):
@@ -119,7 +119,7 @@ def _baseline(plan, n_samples: int) -> float:
     """Per-sample Python loop: perturbed 4x4 chain per pose; returns seconds."""
     from screwerr.maths import lie
     from screwerr.sampling import blocks as sampling
-    from screwerr.study import _param_slices
+    from screwerr.execution.blocks import param_slices as _param_slices
 
     params = plan.params
     u = sampling.uniforms(plan.seed, "random", 0, n_samples, len(params))
@@ -156,7 +156,7 @@ def _delta_baseline(plan, n_samples: int) -> float:
 
     from screwerr.maths import lie
     from screwerr.sampling import blocks as sampling
-    from screwerr.study import _param_slices
+    from screwerr.execution.blocks import param_slices as _param_slices
 
     params = plan.params
     u = sampling.uniforms(plan.seed, "random", 0, n_samples, len(params))

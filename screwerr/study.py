@@ -1,10 +1,14 @@
-"""One study: config -> mechanism + sources + trajectory -> blocks -> statistics -> files.
+"""One study: config -> plan (mechanism, sources, trajectory, propagator) -> blocks ->
+statistics and result products -> the results directory.
 
-``prepare`` does every check that can fail on bad input (so nothing is written for it);
-``run`` samples in fixed blocks (see :mod:`screwerr.sampling.blocks`), propagates them on
-``workers`` threads, which scan each block into the statistics as it is computed; the
-block summaries are folded in block order (so numbers do not depend on the worker count
-or batch size) and the results directory is written.
+``prepare`` does every check that can fail on bad input (so nothing is written for it).
+``run`` refuses a study too large for the machine (:func:`check_resources`), opens the
+results directory as a transaction (:mod:`screwerr.results.transaction`), samples in
+fixed blocks (:mod:`screwerr.sampling.blocks`) computed on ``workers`` threads
+(:mod:`screwerr.execution`), each scanned into the statistics as it is computed and
+handed to every result product (:mod:`screwerr.products`); the block summaries are
+folded in block order, so the numbers do not depend on the worker count or batch size.
+It names no product: each writes its own files and its part of ``run.json``.
 """
 
 from __future__ import annotations
@@ -12,10 +16,7 @@ from __future__ import annotations
 import math
 import os
 import platform
-import threading
 import time
-from collections import deque
-from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from datetime import datetime, timezone
 from pathlib import Path
@@ -23,29 +24,21 @@ from typing import Callable
 
 import numpy as np
 
-from numba import njit
-
 from screwerr import __version__
-from screwerr.propagation import serial_kernels as kernels
-from screwerr.maths import lie
-from screwerr.sampling import blocks as sampling
-from screwerr.products.checks import evaluate_checks
-from screwerr.products.capability import Q_HIGH, Q_LOW, Q_MID, capability
-from screwerr.products.contributions import contributions, long_table as contrib_table, ranking, \
-    ranking_by_source
-from screwerr.products.worstcase import worst_case
 from screwerr.errors import InputError
+from screwerr.maths import lie
 from screwerr.model.mechanisms import serial
-from screwerr.propagation.serial import COLUMNS, SerialPropagator
 from screwerr.model.sources import ScrewMap, build_sources
-from screwerr.statistics.streaming import scan_rows
+from screwerr.products.checks import evaluate_checks
+from screwerr.propagation.serial import COLUMNS, SerialPropagator
+from screwerr.sampling import blocks as sampling
 from screwerr.trajectory.joint import from_config as trajectory_from_config
 
-# rows per product chunk; a multiple of stats.RUN, as scanned row ranges must start at
-# run boundaries (tests check it)
-_CHUNK = kernels.CHUNK
 
-STATS = ("mean", "std", "min", "max", "p50", "p95", "p99")
+# the default cap of cloud.parquet (SPEC.md): the first CLOUD_SAMPLES samples, at most
+# CLOUD_ROWS rows (sample-poses); output.cloud.samples sets it, `all` lifts it
+CLOUD_SAMPLES = 1000
+CLOUD_ROWS = 1_000_000
 
 
 @dataclass
@@ -154,18 +147,24 @@ def prepare(cfg, *, samples: int | None = None, seed: int | None = None,
     if model not in ("exact", "linear", "both"):
         raise InputError(f"--model must be exact, linear or both, got {model!r}")
     cloud = cfg.output.cloud.samples
-    cloud_n = n if cloud == "all" else min(int(cloud), n)
+    if cloud is None:
+        cloud_n = min(n, CLOUD_SAMPLES, max(1, CLOUD_ROWS // prop.n_poses))
+    else:
+        cloud_n = n if cloud == "all" else min(int(cloud), n)
     if out is not None:
         out_dir = Path(out)
     elif cfg.output.dir:
         out_dir = Path(cfg.output.dir)
     else:
         out_dir = Path("results") / cfg.name
+    seed = int(seed if seed is not None else cfg.sampling.seed)
+    if seed < 0:
+        raise InputError(f"--seed must be 0 or more (numpy seeds are non-negative), "
+                         f"got {seed}")
     batch = cfg.sampling.batch
     batch_blocks = max(1, math.ceil(batch / sampling.BLOCK)) if batch else 1
     build_copula(cfg, [p for s in sources for p in s.params])     # bad names: exit 2 now
-    return Plan(cfg, chain, sources, traj, prop, n,
-                int(seed if seed is not None else cfg.sampling.seed),
+    return Plan(cfg, chain, sources, traj, prop, n, seed,
                 cfg.sampling.method, model, out_dir, cloud_n, batch_blocks,
                 list(overrides), bool(cfg.output.xlsx if xlsx is None else xlsx), auto,
                 nested, block_size)
@@ -225,198 +224,152 @@ def build_copula(cfg, params) -> sampling.GaussianCopula:
     return sampling.GaussianCopula(groups)
 
 
-# -- the block pipeline ----------------------------------------------------------------
-def _block(plan: Plan, b: int, start: int, stop: int, out: np.ndarray | None = None,
-           scan=None):
-    """Sample and propagate one block: returns (x params, values (S, P, C)).
+# -- the run ---------------------------------------------------------------------------
+def run(plan: Plan, *, workers: int = 1,
+        progress: Callable[[int, int], None] | None = None,
+        notify: Callable[[str], None] | None = None) -> dict:
+    """Run a prepared study and commit its results directory; returns the run record.
 
-    ``out`` (at least (S, P, C)) is filled when given (a recycled buffer).  ``scan`` (a
-    :class:`~screwerr.statistics.streaming.BlockScan` of ``out``) gets the rows: the serial exact and
-    the first-order models scan each chunk of ``_CHUNK`` samples as they fill it, while
-    it is in cache; the others fill the whole block, then scan it.
-    """
-    params = plan.params
-    n = stop - start
-    x = sampling.draw(plan.seed, plan.method, b, n, plan.param_table, plan.copula,
-                      block=plan.block_size)
-    if plan.nested is not None:
-        _unit_values(plan, x, start, stop)
-    prop = plan.propagator
-    delta = plan.screw_map(x, prop.scratch("delta", (n, prop.m))) if params else \
-        np.zeros((n, 0))
-    if out is None:
-        out = np.empty((n, prop.n_poses, len(plan.columns)))
-    vals = out[:n]
-    if plan.model == "linear" and prop.m and scan is not None:
-        _scanned_block(prop.linear, _linear_rows_scanned, prop.linear_work, delta, vals,
-                       scan)
-    elif plan.model == "exact" and not plan.parallel and prop.m and scan is not None:
-        _scanned_block(prop.exact, _exact_rows_scanned, prop.exact_work, delta, vals, scan)
-    else:
-        if plan.model == "both":
-            prop.exact(delta, vals[:, :, :8])
-            prop.linear(delta, vals[:, :, 8:])
-        else:
-            (prop.exact if plan.model == "exact" else prop.linear)(delta, vals)
-        if scan is not None:
-            scan.rows(0, n)
-    return x, vals
+    ``progress(done, total)`` is called after each block (samples); ``notify("compiling")``
+    before the kernels are compiled (first run only: numba caches them on disk). The
+    results directory is replaced whole or not at all (:mod:`screwerr.results.transaction`);
+    problems of the machine (disk full, read-only, a locked directory, a study too large
+    for memory or disk) raise :class:`~screwerr.errors.InputError` naming the path or the
+    figure; a run whose every sample-pose is invalid raises :class:`RunError`."""
+    from threadpoolctl import threadpool_limits
 
+    from screwerr.execution import blocks as engine
+    from screwerr.products import for_plan
+    from screwerr.results.transaction import ResultsDir, check_target, \
+        environment_error, is_environment_error
+    from screwerr.statistics.streaming import PoseStats
 
-def _scanned_block(model, scanned, work, delta: np.ndarray, vals: np.ndarray,
-                   scan) -> None:
-    """A model on a block and its statistics scan in one compiled call (``scanned``, on
-    the operands ``work(delta)``), each chunk scanned while in cache: the GIL is taken
-    once per block, not once per chunk and kernel (each hand-over costs tens of
-    microseconds between two busy workers). Without a per-row scan (exact-mode
-    statistics) the propagator's own ``model`` call, then the scan."""
-    args = scan.compiled_rows()
-    if args is None:
-        model(delta, vals)
-        scan.rows(0, vals.shape[0])
-        return
-    scanned(delta, *work(delta), vals, _CHUNK, args)
-    scan.rows_done()
-
-
-@njit(cache=True, nogil=True)
-def _linear_rows_scanned(delta, A, T, B, G, vals, chunk, args):  # pragma: no cover
-    """:func:`kernels.linear_rows`, each chunk scanned into the statistics
-    (:func:`~screwerr.statistics.streaming.scan_rows`) while in cache."""
-    kernels.linear_start(delta, A, T)
-    for i0 in range(0, vals.shape[0], chunk):
-        i1 = min(vals.shape[0], i0 + chunk)
-        kernels.linear_chunk(T, B, G, vals, i0, i1)
-        scan_rows(args, i0, i1)
-
-
-@njit(cache=True, nogil=True)
-def _exact_rows_scanned(delta, W, tw, consts, prog, F, cqT, sqT, qvT, jtype, R0, p0, vals,
-                        chunk, args):  # pragma: no cover
-    """:func:`kernels.exact_rows`, each chunk scanned into the statistics while in
-    cache."""
-    kernels.exact_factors(delta, W, tw, consts, prog, F)
-    for i0 in range(0, vals.shape[0], chunk):
-        i1 = min(vals.shape[0], i0 + chunk)
-        kernels.serial_exact(F[i0:i1], cqT, sqT, qvT, jtype, R0, p0, vals[i0:i1])
-        scan_rows(args, i0, i1)
+    t_start = time.perf_counter()
+    started = datetime.now(timezone.utc).isoformat(timespec="seconds")
+    check_target(plan.out_dir)                  # refused paths: exit 2 before anything
+    check_resources(plan, workers)
+    products = []
+    try:
+        with ResultsDir.open(plan.out_dir) as rd:
+            if notify is not None and engine.needs_compile(plan):
+                notify("compiling")
+            timings = {"compile_s": engine.warm_up(plan), "pipeline_s": 0.0,
+                       "write_s": 0.0}
+            stats = PoseStats(plan.propagator.n_poses, plan.columns,
+                              n_samples_total=plan.samples)
+            products = for_plan(plan)
+            # one BLAS thread always: more would oversubscribe the cores under our
+            # workers, and a BLAS product's last bits depend on its thread count
+            with threadpool_limits(1):
+                for p in products:
+                    p.begin(rd.stage)
+                t_loop = time.perf_counter()
+                done, auto_rounds = _sample(plan, workers, stats, products, progress,
+                                            timings)
+                timings["pipeline_s"] = time.perf_counter() - t_loop
+                t_end = time.perf_counter()
+                fin = _finish_statistics(plan, stats, done)
+                record = _record(plan, workers, fin, started)
+                record.update(_validity(plan, fin))
+                if auto_rounds is not None:
+                    record["auto_samples"] = _auto_record(plan, auto_rounds)
+                for p in products:
+                    record.update(p.finish(fin, rd.stage))
+            timings["write_s"] += time.perf_counter() - t_end
+            timings["total_s"] = time.perf_counter() - t_start
+            record["timings"] = {k: round(v, 4) for k, v in timings.items()}
+            record["throughput_sample_poses_per_s"] = (
+                done * plan.propagator.n_poses / max(timings["pipeline_s"], 1e-9))
+            rd.commit(record)
+    except BaseException as exc:
+        for p in products:
+            p.abort()
+        if is_environment_error(exc):
+            raise environment_error(exc, plan.out_dir) from None
+        raise
+    return record
 
 
-def iso9283_block(vals: np.ndarray, motions: int) -> np.ndarray:
-    """Pose accuracy and repeatability (ISO 9283) of the units in a block.
-
-    vals: (U * motions, P, 8) error columns, each unit's motions consecutive.  Per unit
-    and pose: AP = |barycentre of the attained positions - commanded| and RP = mean(l)
-    + 3 std(l) of the distances l to the barycentre; APr, RPr the same for the
-    orientation error vectors.  Returns (U, P, 4): AP_mm, RP_mm, APr_rad, RPr_rad.
-    """
-    S, P, _ = vals.shape
-    U = S // motions
-    out = np.empty((U, P, 4))
-    for k, sl in enumerate((slice(0, 3), slice(4, 7))):
-        v = vals[:U * motions, :, sl].reshape(U, motions, P, 3)
-        bar = v.mean(axis=1)
-        dist = np.linalg.norm(v - bar[:, None], axis=-1)            # (U, M, P)
-        out[:, :, 2 * k] = np.linalg.norm(bar, axis=-1)
-        out[:, :, 2 * k + 1] = dist.mean(axis=1) + 3.0 * dist.std(axis=1, ddof=1)
-    return out
+class RunError(InputError):
+    """A run that cannot give a result: every sample-pose invalid."""
 
 
-def _unit_values(plan: Plan, x: np.ndarray, start: int, stop: int) -> None:
-    """Nested sampling: overwrite the per-unit columns of x (samples start..stop) with
-    their unit's values, drawn from the unit streams (BLOCK units per stream block)."""
-    cols = [j for j, p in enumerate(plan.params) if p.vary == "unit"]
-    if not cols:
-        return
-    M = plan.nested[1]
-    unit = np.arange(start, stop) // M
-    for ub in range(unit[0] // sampling.BLOCK, unit[-1] // sampling.BLOCK + 1):
-        uu = plan.copula.apply(sampling.unit_uniforms(plan.seed, plan.method, ub,
-                                                      len(plan.params)))
-        xu = plan.param_table.ppf(uu)
-        rows = (unit // sampling.BLOCK) == ub
-        x[np.ix_(rows, cols)] = xu[np.ix_(unit[rows] % sampling.BLOCK, cols)]
+def _sample(plan: Plan, workers: int, stats, products, progress, timings):
+    """The block loop: every block computed on ``workers`` threads, scanned into
+    ``stats``, handed to every product; folded in block order. Returns (samples run,
+    the rounds of ``samples: auto`` or None)."""
+    from screwerr.execution.local import iterate_blocks
 
+    def per_block(b, start, stop, x, vals):
+        return stop, [p.block(b, start, stop, x, vals) for p in products]
 
-def _param_slices(plan: Plan) -> list[slice]:
-    out, i = [], 0
-    for s in plan.sources:
-        out.append(slice(i, i + len(s.params)))
-        i += len(s.params)
-    return out
-
-
-def iterate_blocks(plan: Plan, workers: int = 1, on_block=None, blocks=None, stats=None):
-    """Compute every block on ``workers`` threads; yield what ``on_block`` makes of each,
-    in block order.  With ``stats`` (a :class:`~screwerr.statistics.streaming.PoseStats` for the error
-    columns) every block is scanned into it as it is computed, and each item yielded is
-    ``(block summary, what on_block made)``: the caller folds the summaries, in order.
-
-    ``on_block(b, start, stop, x, values)`` runs on the worker thread right after block
-    ``b`` is computed, with the sampled parameters ``x`` (S, n_params) and the error
-    values (S, P, C) in that thread's work buffer, which the next block overwrites: it
-    must return copies of what the caller needs.  The
-    default returns ``(b, start, stop, x, values.copy())``.  Look-ahead is bounded, so
-    memory does not grow with the sample count; each thread reuses one buffer (fresh
-    multi-MB arrays cost more in page faults and cache misses than the kernels that fill
-    them).
-    """
-    if on_block is None:
-        def on_block(b, s, e, x, vals):
-            return b, s, e, x, vals.copy()
-    ranges = list(enumerate(sampling.block_ranges(plan.samples, plan.block_size)))
-    if blocks is not None:                      # a range of block indexes (samples: auto)
-        ranges = ranges[blocks[0]:blocks[1]]
-    tasks = [ranges[i:i + plan.batch_blocks]
-             for i in range(0, len(ranges), plan.batch_blocks)]
-    shape = (plan.block_size, plan.propagator.n_poses, len(plan.columns))
-    local = threading.local()
-
-    def run_task(task):
-        buf = getattr(local, "buf", None)
-        if buf is None:
-            buf = local.buf = np.empty(shape)
-        out = []
-        for b, (s, e) in task:
-            if stats is None:
-                x, vals = _block(plan, b, s, e, buf)
-                out.append(on_block(b, s, e, x, vals))
-                continue
-            scan = stats.scanner(buf[:e - s], start=s)
-            x, vals = _block(plan, b, s, e, buf, scan=scan)
-            summary = scan.close()
-            out.append((summary, on_block(b, s, e, x, vals)))
-        return out
-
-    if workers <= 1:
-        for task in tasks:
-            yield from run_task(task)
-        return
-    look_ahead = 2 * workers
-    with ThreadPoolExecutor(max_workers=workers) as pool:
-        pending: deque = deque()
-        it = iter(tasks)
-        for task in it:
-            pending.append(pool.submit(run_task, task))
-            if len(pending) >= look_ahead:
+    done, auto_rounds = 0, ([] if plan.auto is not None else None)
+    for b0, b1 in _rounds(plan):
+        for summary, (stop, parts) in iterate_blocks(plan, workers, per_block,
+                                                     blocks=(b0, b1), stats=stats):
+            stats.fold(summary)
+            t1 = time.perf_counter()
+            for p, part in zip(products, parts):
+                if part is not None:
+                    p.fold(part)
+            done = stop
+            if progress is not None:
+                progress(done, plan.samples)
+            timings["write_s"] += time.perf_counter() - t1
+        if auto_rounds is not None:
+            widths = _p99_widths(stats, done, plan)
+            auto_rounds.append({"samples": done, "p99_ci_width": widths})
+            if _auto_reached(plan, widths):
                 break
-        try:
-            while pending:
-                done = pending.popleft().result()
-                nxt = next(it, None)
-                if nxt is not None:
-                    pending.append(pool.submit(run_task, nxt))
-                yield from done
-        except BaseException:
-            for f in pending:
-                f.cancel()
-            raise
+    return done, auto_rounds
+
+
+def _finish_statistics(plan: Plan, stats, done: int):
+    """The statistics of the error columns at the end, with the distribution-free 95 %
+    intervals of the p99 of the norms, their trajectory extremes and the checks."""
+    from screwerr.products import Finished
+    from screwerr.statistics.streaming import quantile_interval, trajectory_extremes
+
+    res = stats.result()
+    for c, (lo, hi) in quantile_interval(stats, 0.99, done, plan.norm_columns).items():
+        res[f"{c}_p99_ci_low"], res[f"{c}_p99_ci_high"] = lo, hi
+    extremes = trajectory_extremes(res, plan.trajectory.t_s, plan.columns)
+    checks = evaluate_checks(plan.cfg.checks, _check_columns(plan, extremes))
+    return Finished(plan, stats, res, extremes, checks, done)
+
+
+def _validity(plan: Plan, fin) -> dict:
+    """Non-finite results are left out of the statistics and counted; a run with no
+    valid sample-pose at all fails (RunError) naming why."""
+    P = plan.propagator.n_poses
+    count = np.asarray(fin.res["count"], dtype=np.int64)
+    out = {"invalid_sample_poses": int(fin.samples * P - int(count.sum()))}
+    flag_convergence = plan.parallel and plan.model != "linear"
+    if flag_convergence:
+        miss = fin.samples - count
+        out["convergence"] = {
+            "not_converged": int(miss.sum()),
+            "poses_affected": int((miss > 0).sum()),
+            "worst_pose": int(np.argmax(miss)) if miss.any() else None,
+            "worst_pose_not_converged": int(miss.max()) if miss.size else 0,
+            "tolerance_mm": plan.propagator.tolerance_mm,
+            "note": "samples whose perturbed forward kinematics did not converge are "
+                    "left out of every statistic and flagged converged = false in "
+                    "cloud.parquet"}
+    if count.sum() == 0:
+        why = ("the perturbed forward kinematics converged for no sample at any pose "
+               "(the errors may move the mechanism out of its assembly mode: check the "
+               "tolerance sizes)" if flag_convergence else
+               "every error value was NaN or infinite (check the tolerance sizes)")
+        raise RunError(f"{plan.cfg.source_path}: no valid sample-pose in "
+                       f"{fin.samples} samples x {P} poses: {why}; nothing was written")
+    return out
 
 
 def _rounds(plan: Plan) -> list[tuple[int, int]]:
     """Block ranges to run: all at once, or for ``samples: auto`` rounds of 8, 16, 32 ...
     blocks in all (each round adds as many samples as ran before it)."""
-    nb = len(sampling.block_ranges(plan.samples, plan.block_size))
+    nb = sampling.n_blocks(plan.samples, plan.block_size)
     if plan.auto is None:
         return [(0, nb)]
     out, b0, b1 = [], 0, min(8, nb)
@@ -430,289 +383,89 @@ def _p99_widths(stats, n: int, plan: Plan) -> dict[str, float | None]:
     """Widest 95 % interval of the per-pose p99 along the trajectory, per norm column."""
     from screwerr.statistics.streaming import quantile_interval
 
-    iv = quantile_interval(stats, 0.99, n, plan.norm_columns)
     out = {}
-    for c, (lo, hi) in iv.items():
+    for c, (lo, hi) in quantile_interval(stats, 0.99, n, plan.norm_columns).items():
         w = hi - lo
         out[c] = float(np.nanmax(w)) if np.isfinite(w).any() else None
     return out
 
 
-def _warm_up(plan: Plan, workers: int) -> float:
-    """Compile every kernel the run will call (numba; cached on disk after the first
-    run) on a tiny block of the real shapes, so that timings measure the run itself."""
-    from screwerr.statistics.streaming import PoseStats
-
-    t0 = time.perf_counter()
-    n = min(plan.samples, 4)
-    for limit in (10**18, -1):                      # exact and histogram quantiles
-        st = PoseStats(plan.propagator.n_poses, plan.columns, n_samples_total=2 * n,
-                       exact_limit=limit)
-        buf = np.empty((n, plan.propagator.n_poses, len(plan.columns)))
-        scan = st.scanner(buf, start=0)             # the engine's scanned block
-        _x, vals = _block(plan, 0, 0, n, buf, scan=scan)
-        st.fold(scan.close())
-        st.update(vals)
-        st.result()
-    _block(plan, 0, 0, n)                           # and the block without statistics
-    return time.perf_counter() - t0
+def _auto_reached(plan: Plan, widths: dict) -> bool:
+    return all((widths.get(plan.primary(c)) or np.inf) <= lim
+               for c, lim in plan.auto.items())
 
 
-# -- the run ---------------------------------------------------------------------------
-def run(plan: Plan, *, workers: int = 1,
-        progress: Callable[[int, int], None] | None = None) -> dict:
-    """Run a prepared study and write its results directory; returns the run record."""
-    import pyarrow as pa
+def _auto_record(plan: Plan, rounds: list[dict]) -> dict:
+    return {"precision": plan.auto, "rounds": rounds,
+            "reached": bool(rounds) and _auto_reached(plan, rounds[-1]["p99_ci_width"])}
 
-    from screwerr.results.writers import ParquetStreamWriter, units_from_columns, write_csv, write_json, \
-        write_parquet, write_xlsx
-    from screwerr.statistics.streaming import PoseStats, quantile_interval, trajectory_extremes
 
-    t_start = time.perf_counter()
-    started = datetime.now(timezone.utc).isoformat(timespec="seconds")
-    compile_s = _warm_up(plan, workers)
-    plan.out_dir.mkdir(parents=True, exist_ok=True)
-    cfg_hash = plan.cfg.config_hash
-    P = plan.propagator.n_poses
-    cols = plan.columns
-    t_s = plan.trajectory.t_s
-    stats = PoseStats(P, cols, n_samples_total=plan.samples)
-    param_names = [p.name for p in plan.params]
+# -- resources -------------------------------------------------------------------------
+def memory_estimate(plan: Plan, workers: int) -> int:
+    """Bytes a run of ``plan`` on ``workers`` threads holds at most (statistics,
+    block buffers and propagator work arrays), beside the ~0.4 GB of the libraries."""
+    P, C, B = plan.propagator.n_poses, len(plan.columns), plan.block_size
+    m = max(plan.propagator.m, 1)
+    n_bins = 4096
+    per_worker = (8 * P * C * n_bins              # the histogram set of a scan
+                  + 2 * B * P * C                 # its bin indexes
+                  + 2 * 8 * B * P * C             # block buffer and model work arrays
+                  + 8 * B * (m + 6 * P))          # screw magnitudes, first-order rows
+    base = 8 * P * (C + 2) * (n_bins // 2)        # the merged histograms at the end
+    if plan.samples * P <= 200_000:               # exact quantiles keep every value
+        base += 8 * plan.samples * P * C
+    return workers * per_worker + base + 8 * P * 6 * m * 4
 
-    flag_convergence = plan.parallel and plan.model != "linear"
-    cloud_schema = pa.schema([("sample", pa.int64()), ("pose", pa.int32()),
-                              ("t_s", pa.float64())] + [(c, pa.float64()) for c in cols]
-                             + ([("converged", pa.bool_())] if flag_convergence else []))
-    samples_schema = pa.schema([("sample", pa.int64())] +
-                               [(n, pa.float64()) for n in param_names])
-    cloud_units = units_from_columns(cloud_schema.names)
-    diff_max = np.zeros(len(COLUMNS))
-    diff_ss = np.zeros(len(COLUMNS))
-    # pipeline_s: wall time of the block loop (sampling, propagation and statistics on
-    # the workers, cloud writing on this thread); write_s: this thread's writing share
-    timings = {"compile_s": compile_s, "pipeline_s": 0.0, "write_s": 0.0}
-    done = 0
-    cloud_w = samp_w = None
-    # one BLAS thread always: more would oversubscribe the cores under our workers, and
-    # a BLAS product's last bits depend on its thread count (same seed, same numbers)
-    from threadpoolctl import threadpool_limits
-    blas_limit = threadpool_limits(1)
+
+def available_memory() -> int:
+    """Bytes this process may still allocate: MemAvailable, capped by RLIMIT_AS."""
+    avail = 1 << 62
     try:
-        cloud_w = ParquetStreamWriter(plan.out_dir / "cloud.parquet", cloud_schema,
-                                      config_hash=cfg_hash, units=cloud_units)
-        samp_w = ParquetStreamWriter(plan.out_dir / "samples.parquet", samples_schema,
-                                     config_hash=cfg_hash,
-                                     units=units_from_columns(samples_schema.names))
-        t_loop = time.perf_counter()
-        cloud_n, both = plan.cloud_samples, plan.model == "both"
-        spec = dict(plan.cfg.spec)
-        spec_col = {o: plan.primary(o) for o in spec}
-        spec_idx = [(o, cols.index(spec_col[o]), lim) for o, lim in spec.items()]
-        pose_out = {o: np.zeros(P, np.int64) for o in spec}
-        any_out = {o: 0 for o in spec}
+        with open("/proc/meminfo") as f:
+            for line in f:
+                if line.startswith("MemAvailable:"):
+                    avail = int(line.split()[1]) * 1024
+    except OSError:
+        pass
+    try:
+        import resource
 
-        iso_cols = ["AP_mm", "RP_mm", "APr_rad", "RPr_rad"]
-        iso_stats = (PoseStats(P, iso_cols, n_samples_total=plan.nested[0])
-                     if plan.nested is not None else None)
+        soft, _ = resource.getrlimit(resource.RLIMIT_AS)
+        if soft != resource.RLIM_INFINITY:
+            with open("/proc/self/statm") as f:
+                used = int(f.read().split()[0]) * os.sysconf("SC_PAGE_SIZE")
+            avail = min(avail, soft - used)
+    except (OSError, ValueError, ImportError):
+        pass
+    return avail
 
-        def per_block(b, start, stop, x, vals):
-            """On the worker (the error values already scanned): copies of what this
-            thread writes and folds."""
-            iso = None
-            if iso_stats is not None:
-                iso = iso_stats.scan(iso9283_block(vals[:, :, :8], plan.nested[1]),
-                                     start=start // plan.nested[1])
-            beyond = {}
-            for o, j, lim in spec_idx:
-                bad = np.abs(vals[:, :, j]) > lim        # NaN compares False: not counted
-                beyond[o] = (bad.sum(axis=0), int(bad.any(axis=1).sum()))
-            diff = None
-            if both:
-                d = vals[:, :, :8] - vals[:, :, 8:]
-                diff = (np.abs(d).max(axis=(0, 1)), np.einsum("spc,spc->c", d, d))
-            k = min(stop, cloud_n) - start
-            keep = (x[:k].copy(), vals[:k].copy()) if k > 0 else None
-            return start, stop, keep, diff, beyond, iso
 
-        norms = plan.norm_columns
-        auto_rounds = []
-        for b0, b1 in _rounds(plan):
-            for summary, (start, stop, keep, diff, beyond, iso) in iterate_blocks(
-                    plan, workers, per_block, blocks=(b0, b1), stats=stats):
-                stats.fold(summary)
-                if iso is not None:
-                    iso_stats.fold(iso)
-                t1 = time.perf_counter()
-                for o, (per_pose, n_any) in beyond.items():
-                    pose_out[o] += per_pose
-                    any_out[o] += n_any
-                if diff is not None:
-                    np.maximum(diff_max, diff[0], out=diff_max)
-                    diff_ss += diff[1]
-                if keep is not None:
-                    x, vals = keep
-                    S = vals.shape[0]
-                    data = {"sample": np.repeat(np.arange(start, start + S), P),
-                            "pose": np.tile(np.arange(P, dtype=np.int32), S),
-                            "t_s": np.tile(t_s, S)}
-                    flat = vals.reshape(S * P, len(cols))
-                    for j, c in enumerate(cols):
-                        data[c] = flat[:, j]
-                    if flag_convergence:
-                        data["converged"] = np.isfinite(flat[:, 0])
-                    cloud_w.write(data)
-                    sd = {"sample": np.arange(start, start + S)}
-                    for j, n in enumerate(param_names):
-                        sd[n] = x[:, j]
-                    samp_w.write(sd)
-                done = stop
-                if progress is not None:
-                    progress(done, plan.samples)
-                timings["write_s"] += time.perf_counter() - t1
-            if plan.auto is not None:
-                n_done = min(b1 * sampling.BLOCK, plan.samples)
-                widths = _p99_widths(stats, n_done, plan)
-                auto_rounds.append({"samples": n_done, "p99_ci_width": widths})
-                if all(w is not None and w <= lim for w, lim in
-                       ((widths.get(plan.primary(c)), lim)
-                        for c, lim in plan.auto.items())):
-                    break
-        plan.samples = done                        # samples: auto may stop early
-        plan.cloud_samples = min(plan.cloud_samples, done)
-        timings["pipeline_s"] = time.perf_counter() - t_loop
-        res = stats.result()
-        # distribution-free 95 % intervals of the p99 of the norms
-        for c, (lo, hi) in quantile_interval(stats, 0.99, done, norms).items():
-            res[f"{c}_p99_ci_low"], res[f"{c}_p99_ci_high"] = lo, hi
-        t2 = time.perf_counter()
-        summary = _summary_frame(plan, res, cols)
-        extremes = trajectory_extremes(res, t_s, cols)
-        checks = evaluate_checks(plan.cfg.checks, _check_columns(plan, extremes))
-        record = _record(plan, workers, extremes, checks, started)
-        bound = stats.quantile_error_bound()
-        record["quantiles"] = {
-            "method": "exact" if stats.exact else
-                      f"histogram ({stats.n_bins} bins per pose and column)",
-            "error_bound": {c: float(np.nanmax(bound[c])) if np.isfinite(bound[c]).any()
-                            else None for c in cols}}
-        record["p99_intervals"] = {}
-        for c in norms:
-            pose = extremes[c]["p99"]["pose"]
-            if pose is not None:
-                lo, hi = res[f"{c}_p99_ci_low"][pose], res[f"{c}_p99_ci_high"][pose]
-                record["p99_intervals"][c] = {
-                    "pose": pose, "value": extremes[c]["p99"]["value"],
-                    "ci_low": float(lo), "ci_high": float(hi), "confidence": 0.95,
-                    "widest": float(np.nanmax(res[f"{c}_p99_ci_high"]
-                                              - res[f"{c}_p99_ci_low"]))}
-        if plan.auto is not None:
-            record["auto_samples"] = {"precision": plan.auto, "rounds": auto_rounds,
-                                      "reached": len(auto_rounds) > 0 and all(
-                                          (auto_rounds[-1]["p99_ci_width"].get(
-                                              plan.primary(c)) or np.inf) <= lim
-                                          for c, lim in plan.auto.items())}
-        # non-finite results are left out of the statistics and counted here
-        record["invalid_sample_poses"] = int(plan.samples * P - int(res["count"].sum()))
-        if flag_convergence:
-            miss = plan.samples - np.asarray(res["count"], dtype=np.int64)
-            record["convergence"] = {
-                "not_converged": int(miss.sum()),
-                "poses_affected": int((miss > 0).sum()),
-                "worst_pose": int(np.argmax(miss)) if miss.any() else None,
-                "worst_pose_not_converged": int(miss.max()) if miss.size else 0,
-                "tolerance_mm": plan.propagator.tolerance_mm,
-                "note": "samples whose perturbed forward kinematics did not converge are "
-                        "left out of every statistic and flagged converged = false in "
-                        "cloud.parquet"}
-        if plan.model == "both":
-            n_vals = plan.samples * P
-            record["model_difference"] = {
-                c: {"max_abs": float(diff_max[j]), "rms": float(math.sqrt(diff_ss[j] / n_vals))}
-                for j, c in enumerate(COLUMNS)}
-        cloud_w.close()
-        samp_w.close()
-        meta = {"model": plan.model, "samples": plan.samples, "seed": plan.seed}
-        write_parquet(plan.out_dir / "summary.parquet", summary,
-                      units=units_from_columns(summary.columns), config_hash=cfg_hash,
-                      extra_meta=meta)
-        write_csv(plan.out_dir / "summary.csv", summary)
-        if spec:
-            qs = stats.quantiles([Q_LOW, Q_MID, Q_HIGH])
-            cap = capability(spec, spec_col, pose_out, res["count"], any_out, plan.samples,
-                             qs)
-            write_parquet(plan.out_dir / "capability.parquet", cap["table"],
-                          units={"limit": "mm or rad (see output)", "ppm": "1e-6"},
-                          config_hash=cfg_hash,
-                          extra_meta={"confidence": 0.95, "interval": "Clopper-Pearson"})
-            record["files"].append("capability.parquet")
-            record["capability"] = cap["overall"]
-        if iso_stats is not None:
-            iso_res = iso_stats.result()
-            iso = {"pose": np.arange(P), "t_s": t_s, "units": iso_res["count"]}
-            for c in iso_cols:
-                for st in STATS:
-                    iso[f"{c}_{st}"] = iso_res[f"{c}_{st}"]
-            write_parquet(plan.out_dir / "iso9283.parquet", pd_frame(iso),
-                          units=units_from_columns(list(iso)), config_hash=cfg_hash,
-                          extra_meta={"robots": plan.nested[0], "motions": plan.nested[1]})
-            record["files"].append("iso9283.parquet")
-            record["iso9283"] = {"units": plan.nested[0], "motions": plan.nested[1],
-                                 "model": "linear" if plan.model == "linear" else "exact",
-                                 "trajectory_max": trajectory_extremes(iso_res, t_s,
-                                                                       iso_cols)}
-        wc = worst_case(plan.propagator, plan.sources)
-        wc_table = {"pose": np.arange(P), "t_s": t_s}
-        for k, c in enumerate(("dx_mm", "dy_mm", "dz_mm", "rx_rad", "ry_rad", "rz_rad")):
-            wc_table[f"{c}_wc_min"] = wc["wc_min"][:, k]
-            wc_table[f"{c}_wc_max"] = wc["wc_max"][:, k]
-        for c in ("dpos_mm", "drot_rad"):
-            for end in ("wc", "wc_upper", "wc_exact"):
-                wc_table[f"{c}_{end}"] = wc[f"{c}_{end}"]
-        write_parquet(plan.out_dir / "worstcase.parquet", pd_frame(wc_table),
-                      units=units_from_columns(list(wc_table)), config_hash=cfg_hash,
-                      extra_meta={"model": "first order over the tolerance region, exact "
-                                  "model at the extreme points", "rtol": 1e-9})
-        record["files"].append("worstcase.parquet")
-        record["worst_case"] = {
-            c: {"value": float(wc[f"{c}_wc"].max()), "pose": int(wc[f"{c}_wc"].argmax()),
-                "t_s": float(t_s[int(wc[f"{c}_wc"].argmax())]),
-                "certified_upper": float(wc[f"{c}_wc_upper"].max()),
-                "exact_at_extreme": float(wc[f"{c}_wc_exact"][int(wc[f"{c}_wc"].argmax())])}
-            for c in ("dpos_mm", "drot_rad")}
-        contrib = contributions(plan.propagator.jacobian, plan.sources)
-        write_parquet(plan.out_dir / "contributions.parquet", contrib_table(contrib),
-                      units={"contribution": "output unit squared"}, config_hash=cfg_hash,
-                      extra_meta={"model": "first order, independent sources"})
-        record["files"].append("contributions.parquet")
-        record["contributions"] = {out: ranking(contrib, out)
-                                   for out in ("dpos_mm_ms", "drot_rad_ms")}
-        record["contributions_by_source"] = {out: ranking_by_source(contrib, out)
-                                             for out in ("dpos_mm_ms", "drot_rad_ms")}
-        if plan.cfg.sampling.correlations:
-            record["contributions_note"] = ("shares assume independent parameters; the "
-                                            "correlated groups of sampling.correlations "
-                                            "are not accounted for in them")
-        if plan.xlsx:
-            write_xlsx(plan.out_dir / "summary.xlsx",
-                       {"summary": summary, "trajectory_max": _extremes_frame(extremes),
-                        "checks": checks_frame(checks)})
-            record["files"].append("summary.xlsx")
-        timings["write_s"] += time.perf_counter() - t2
-        timings["total_s"] = time.perf_counter() - t_start
-        record["timings"] = {k: round(v, 4) for k, v in timings.items()}
-        record["throughput_sample_poses_per_s"] = (
-            plan.samples * P / max(timings["pipeline_s"], 1e-9))
-        write_json(plan.out_dir / "run.json", record)
-        if blas_limit is not None:
-            blas_limit.restore_original_limits()
-    except BaseException:
-        if blas_limit is not None:
-            blas_limit.restore_original_limits()
-        for w in (cloud_w, samp_w):
-            if w is not None:
-                w.abort()
-        raise
-    return record
+def check_resources(plan: Plan, workers: int) -> None:
+    """Refuse, before anything runs, a study that would not fit this machine's memory or
+    its cloud the disk (InputError with the estimate)."""
+    from screwerr.products.cloud import cloud_bytes
+    from screwerr.results.transaction import free_bytes
+
+    need, have = memory_estimate(plan, workers), available_memory()
+    if need > have:
+        raise InputError(
+            f"{plan.cfg.source_path}: this study needs about {need / 2**30:.3g} GiB of "
+            f"memory ({plan.propagator.n_poses} poses x {len(plan.columns)} columns of "
+            f"per-pose statistics on {workers} worker(s)), but only "
+            f"{max(have, 0) / 2**30:.3g} GiB is available; use fewer poses or "
+            f"--workers, or a larger machine")
+    size = cloud_bytes(plan.cloud_samples, plan.propagator.n_poses, len(plan.columns),
+                       len(plan.params))
+    free = free_bytes(plan.out_dir)
+    if size > 0.9 * free:
+        which = ("output.cloud.samples: all" if plan.cfg.output.cloud.samples == "all"
+                 else f"output.cloud.samples = {plan.cloud_samples}")
+        raise InputError(
+            f"{plan.cfg.source_path}: the error cloud ({which}: {plan.cloud_samples} "
+            f"samples x {plan.propagator.n_poses} poses) would take about "
+            f"{size / 2**30:.3g} GiB, but only {free / 2**30:.3g} GiB is free at "
+            f"'{plan.out_dir}'; set output.cloud.samples lower (the statistics cover "
+            f"every sample whatever goes into the cloud)")
 
 
 def _check_columns(plan: Plan, extremes: dict) -> dict:
@@ -725,63 +478,6 @@ def _check_columns(plan: Plan, extremes: dict) -> dict:
         if c not in out and c + "_lin" in extremes:
             out[c] = extremes[c + "_lin"]
     return out
-
-
-def _summary_frame(plan: Plan, res: dict, cols: list[str]):
-    import pandas as pd
-
-    T0 = plan.propagator.nominal
-    rpy = rpy_from_matrix(T0[:, :3, :3])
-    data = {"pose": np.arange(plan.propagator.n_poses), "t_s": plan.trajectory.t_s,
-            "x_mm": T0[:, 0, 3], "y_mm": T0[:, 1, 3], "z_mm": T0[:, 2, 3],
-            "roll_rad": rpy[:, 0], "pitch_rad": rpy[:, 1], "yaw_rad": rpy[:, 2]}
-    if plan.parallel:
-        mech = plan.propagator.mech
-        for j, (name, jt) in enumerate(zip(mech.actuators, mech.actuator_types)):
-            data[f"{name}_{'rad' if jt == 'R' else 'mm'}"] = plan.propagator.q_act[:, j]
-    else:
-        for j, (name, jt) in enumerate(zip(plan.chain.joint_names, plan.chain.joint_types)):
-            data[f"{name}_{'rad' if jt == 'R' else 'mm'}"] = plan.trajectory.q[:, j]
-    data["count"] = res["count"]
-    if plan.parallel and plan.model != "linear":
-        data["not_converged"] = plan.samples - np.asarray(res["count"])
-    for c in cols:
-        for st in STATS:
-            data[f"{c}_{st}"] = res[f"{c}_{st}"]
-        for end in ("p99_ci_low", "p99_ci_high"):
-            if f"{c}_{end}" in res:
-                data[f"{c}_{end}"] = res[f"{c}_{end}"]
-    return pd.DataFrame(data)
-
-
-def _extremes_frame(extremes: dict):
-    """``trajectory_max`` as a long table: column, statistic, value, pose, t_s."""
-    import pandas as pd
-
-    rows = [{"column": c, "statistic": st, **v} for c, per in extremes.items()
-            for st, v in per.items()]
-    return pd.DataFrame(rows, columns=["column", "statistic", "value", "pose", "t_s"])
-
-
-def pd_frame(data: dict):
-    import pandas as pd
-
-    return pd.DataFrame(data)
-
-
-def checks_frame(checks: list[dict]):
-    import pandas as pd
-
-    return pd.DataFrame(checks, columns=["check", "column", "stat", "op", "limit", "value",
-                                         "pose", "t_s", "passed"])
-
-
-def rpy_from_matrix(R: np.ndarray) -> np.ndarray:
-    """Roll, pitch, yaw (R = Rz(yaw) Ry(pitch) Rx(roll)) of (..., 3, 3) -> (..., 3)."""
-    pitch = np.arctan2(-R[..., 2, 0], np.hypot(R[..., 0, 0], R[..., 1, 0]))
-    roll = np.arctan2(R[..., 2, 1], R[..., 2, 2])
-    yaw = np.arctan2(R[..., 1, 0], R[..., 0, 0])
-    return np.stack([roll, pitch, yaw], axis=-1)
 
 
 def versions() -> dict:
@@ -810,6 +506,12 @@ def describe_sources(plan: Plan) -> list[dict]:
                                     "sigma": (p.dist.sigma if p.dist.kind in
                                               ("normal", "truncnormal") else None)}
                                    for p in src.params]})
+        entry = plan.cfg.tolerances[src.entry] if isinstance(src.entry, int) else None
+        if getattr(entry, "source", None) == "clearance" and hasattr(entry, "fit_kind"):
+            lo, hi = entry.clearance_range_mm
+            out[-1]["fit"] = {"designation": entry.fit, "kind": entry.fit_kind,
+                              "clearance_min_um": lo * 1000.0,
+                              "clearance_max_um": hi * 1000.0, "note": entry.fit_note}
     return out
 
 
@@ -824,7 +526,9 @@ def _mechanism_record(plan: Plan) -> dict:
             "newton_tolerance_mm": prop.tolerance_mm, "geometry": mech.description}
 
 
-def _record(plan: Plan, workers: int, extremes: dict, checks: list, started: str) -> dict:
+def _record(plan: Plan, workers: int, fin, started: str) -> dict:
+    """The core of ``run.json``; products add their parts, the results directory its
+    ``manifest`` and ``files``."""
     cfg = plan.cfg
     return {
         "screwerr_version": __version__,
@@ -835,24 +539,22 @@ def _record(plan: Plan, workers: int, extremes: dict, checks: list, started: str
         "config": cfg.raw,
         "mechanism": _mechanism_record(plan),
         "model": plan.model,
-        "samples": plan.samples,
+        "samples": fin.samples,
+        "samples_requested": plan.samples,
         "seed": plan.seed,
         "method": plan.method,
         "block_size": plan.block_size,
         "workers": workers,
         "n_poses": plan.propagator.n_poses,
-        "cloud_samples": plan.cloud_samples,
+        "cloud_samples": min(plan.cloud_samples, fin.samples),
         "parameters": [p.name for p in plan.params],
         "sources": describe_sources(plan),
         "columns": plan.columns,
-        "trajectory_max": extremes,
-        "checks": checks,
-        "checks_passed": all(c["passed"] for c in checks),
+        "trajectory_max": fin.extremes,
+        "checks": fin.checks,
+        "checks_passed": all(c["passed"] for c in fin.checks),
         "started": started,
         "finished": datetime.now(timezone.utc).isoformat(timespec="seconds"),
         "versions": versions(),
         "host": {"cpus": os.cpu_count(), "machine": platform.machine()},
-        "files": ["cloud.parquet", "samples.parquet", "summary.parquet", "summary.csv",
-                  "run.json"],
     }
-

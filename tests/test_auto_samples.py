@@ -22,7 +22,8 @@ def invoke(*args):
 
 def test_p99_interval_is_the_order_statistic_interval(tmp_path):
     out = tmp_path / "o"
-    r = invoke("run", FITS, "--out", out, "--samples", 1500)      # exact quantiles here
+    r = invoke("run", FITS, "--out", out, "--samples", 1500,      # exact quantiles here
+               "--set", "output.cloud.samples=all")
     assert r.exit_code in (0, 1), r.output
     cloud = pd.read_parquet(out / "cloud.parquet")
     s = pd.read_parquet(out / "summary.parquet")

@@ -40,7 +40,8 @@ def test_capability_files_agree_with_the_cloud(tmp_path):
     out = tmp_path / "o"
     r = CliRunner().invoke(app, [
         "run", str(ROOT / "configs" / "fits-study.yaml"), "--out", str(out), "--samples",
-        "1500", "--set", 'spec={dpos_mm: "25 um", dx_mm: 0.02}'], catch_exceptions=False)
+        "1500", "--set", 'spec={dpos_mm: "25 um", dx_mm: 0.02}',
+        "--set", "output.cloud.samples=all"], catch_exceptions=False)
     assert r.exit_code in (0, 1), r.output
     assert "capability against spec" in r.output
     cloud = pd.read_parquet(out / "cloud.parquet")

@@ -98,7 +98,8 @@ def test_seed_fixes_numbers_whatever_workers_and_batch(tmp_path):
 
 def test_summary_statistics_match_the_cloud(tmp_path):
     out = tmp_path / "o"
-    r = invoke("run", ROOT / "configs" / "fits-study.yaml", "--out", out, "--samples", 2000)
+    r = invoke("run", ROOT / "configs" / "fits-study.yaml", "--out", out, "--samples", 2000,
+               "--set", "output.cloud.samples=all")
     assert r.exit_code in (0, 1), r.output
     cloud = pd.read_parquet(out / "cloud.parquet")
     summary = pd.read_parquet(out / "summary.parquet")
@@ -305,16 +306,16 @@ def test_first_order_numbers_do_not_depend_on_workers(tmp_path):
 def test_a_failing_block_does_not_hang_the_workers(tmp_path, monkeypatch):
     """An error in one worker's block ends the run (exit 3) without hanging the other
     worker or leaving a half-written cloud."""
-    import screwerr.study as study
+    import screwerr.execution.local as local
 
-    real = study._block
+    real = local.compute_block
 
     def flaky(plan, b, *a, **k):
         if b == 3:
             raise RuntimeError("boom in block 3")
         return real(plan, b, *a, **k)
 
-    monkeypatch.setattr(study, "_block", flaky)
+    monkeypatch.setattr(local, "compute_block", flaky)
     r = runner.invoke(app, ["run", str(ROOT / "configs" / "fits-study.yaml"), "--out",
                             str(tmp_path / "o"), "--samples", "20000", "--workers", "2"])
     assert r.exit_code == 3
@@ -340,6 +341,7 @@ def test_the_compiled_first_order_block_is_the_propagator_s_model(tmp_path, conf
     from screwerr.config import load_config
     from screwerr.statistics.streaming import PoseStats
     import screwerr.study as study
+    from screwerr.execution import blocks
 
     plan = study.prepare(load_config(ROOT / "configs" / config), samples=3000,
                          model="linear", out=tmp_path / "o")
@@ -350,10 +352,10 @@ def test_the_compiled_first_order_block_is_the_propagator_s_model(tmp_path, conf
         st = PoseStats(prop.n_poses, plan.columns, n_samples_total=2048, exact_limit=0)
         buf = np.empty((1024, prop.n_poses, len(plan.columns)))
         scan = st.scanner(buf, start=1024)
-        x, vals = study._block(plan, 1, 1024, 2048, buf, scan=scan)
+        x, vals = blocks.compute_block(plan, 1, 1024, 2048, buf, scan=scan)
         summary = scan.close()
         delta = np.concatenate([s.screw_coords(x[:, sl]) for s, sl in
-                                zip(plan.sources, study._param_slices(plan))], axis=1)
+                                zip(plan.sources, blocks.param_slices(plan))], axis=1)
         ref = prop.linear(delta)
         J = prop.jacobian_matrix
         scale = (np.abs(delta) @ np.abs(J)).reshape(len(delta), prop.n_poses, 6)
@@ -372,6 +374,7 @@ def test_the_compiled_exact_block_is_the_propagator_s_model(tmp_path):
     from screwerr.config import load_config
     from screwerr.statistics.streaming import PoseStats
     import screwerr.study as study
+    from screwerr.execution import blocks
 
     plan = study.prepare(load_config(ROOT / "configs" / "seed000-arm.yaml"), samples=3000,
                          model="exact", out=tmp_path / "o")
@@ -379,10 +382,22 @@ def test_the_compiled_exact_block_is_the_propagator_s_model(tmp_path):
     st = PoseStats(prop.n_poses, plan.columns, n_samples_total=2048, exact_limit=0)
     buf = np.empty((1024, prop.n_poses, len(plan.columns)))
     scan = st.scanner(buf, start=1024)
-    x, vals = study._block(plan, 1, 1024, 2048, buf, scan=scan)
+    x, vals = blocks.compute_block(plan, 1, 1024, 2048, buf, scan=scan)
     summary = scan.close()
     ref = prop.exact(plan.screw_map(x))
     np.testing.assert_allclose(vals, ref, rtol=1e-12, atol=1e-15)
     again = PoseStats(prop.n_poses, plan.columns, n_samples_total=2048, exact_limit=0)
     for a, b in zip(summary[2:], again.scan(vals.copy(), start=1024)[2:]):
         assert a.tobytes() == b.tobytes()
+
+
+def test_transition_and_interference_fits_are_named_in_run_json(tmp_path):
+    out = tmp_path / "o"
+    r = invoke("run", ROOT / "configs" / "fits-study.yaml", "--out", out, "--samples", 60,
+               "--set", "tolerances.0.fit=30 H7/z9")
+    assert r.exit_code in (0, 1), r.output
+    fits = [s.get("fit") for s in json.loads((out / "run.json").read_text())["sources"]]
+    assert fits[0]["designation"] == "30 H7/z9" and fits[0]["kind"] == "interference"
+    assert fits[0]["clearance_max_um"] < 0 and "no play" in fits[0]["note"]
+    assert fits[1]["kind"] == "transition" and fits[1]["clearance_min_um"] == -18.0
+    assert fits[2]["kind"] == "clearance" and fits[2]["note"] is None

@@ -10,7 +10,7 @@ import pandas as pd
 from typer.testing import CliRunner
 
 from screwerr.cli.main import app
-from screwerr.study import iso9283_block
+from screwerr.products.iso9283 import FIGURES, iso9283_block
 
 ROOT = Path(__file__).resolve().parents[1]
 PUMA = ROOT / "configs" / "puma560.yaml"
@@ -23,10 +23,14 @@ def invoke(*args):
 
 
 def test_iso9283_block_against_the_definition():
+    """ISO 9283 7.2.1 / 7.2.2 written out per unit and pose: position AP, RP; orientation
+    per axis APa..c (signed mean), RPa..c (3 S, n - 1); and the rotation-vector norms."""
     rng = np.random.default_rng(3)
     U, M, P = 5, 7, 4
     vals = rng.normal(size=(U * M, P, 8))
     got = iso9283_block(vals, M)
+    assert got.shape == (U, P, len(FIGURES))
+    col = {f: k for k, f in enumerate(FIGURES)}
     for u in range(U):
         for p in range(P):
             for k, sl in enumerate((slice(0, 3), slice(4, 7))):
@@ -35,8 +39,32 @@ def test_iso9283_block_against_the_definition():
                 ell = np.linalg.norm(pts - bar, axis=1)
                 ap = np.linalg.norm(bar)
                 rp = ell.mean() + 3 * np.sqrt(((ell - ell.mean()) ** 2).sum() / (M - 1))
-                np.testing.assert_allclose(got[u, p, 2 * k], ap, rtol=1e-13)
-                np.testing.assert_allclose(got[u, p, 2 * k + 1], rp, rtol=1e-13)
+                names = ("AP_mm", "RP_mm") if k == 0 else ("APr_norm_rad", "RPr_norm_rad")
+                np.testing.assert_allclose(got[u, p, col[names[0]]], ap, rtol=1e-13)
+                np.testing.assert_allclose(got[u, p, col[names[1]]], rp, rtol=1e-13)
+            angles = vals[u * M:(u + 1) * M, p, 4:7]
+            for a, axis in enumerate("abc"):
+                x = angles[:, a]
+                s_a = np.sqrt(((x - x.mean()) ** 2).sum() / (M - 1))
+                np.testing.assert_allclose(got[u, p, col[f"AP{axis}_rad"]], x.mean(),
+                                           rtol=1e-13)
+                np.testing.assert_allclose(got[u, p, col[f"RP{axis}_rad"]], 3 * s_a,
+                                           rtol=1e-13)
+
+
+def test_iso9283_per_axis_repeatability_reads_3_sigma():
+    """Isotropic orientation noise of sigma: each RPa..c reads 3 sigma; the norm form
+    (mean distance + 3 S) about 3.6 sigma, which is why the standard's per-axis
+    figures are reported."""
+    rng = np.random.default_rng(5)
+    M, sigma = 20000, 1e-4
+    vals = np.zeros((M, 1, 8))
+    vals[:, 0, 4:7] = rng.normal(scale=sigma, size=(M, 3))
+    got = iso9283_block(vals, M)[0, 0]
+    col = {f: k for k, f in enumerate(FIGURES)}
+    for axis in "abc":
+        assert abs(got[col[f"RP{axis}_rad"]] / sigma - 3.0) < 0.05
+    assert 3.4 < got[col["RPr_norm_rad"]] / sigma < 3.8
 
 
 def test_unit_and_motion_sources(tmp_path):

@@ -25,7 +25,8 @@ from screwerr.model.mechanisms import limbs as pm
 from screwerr.propagation.closure import (ParallelPropagator, _length_scale, distance_actuator,
                                limb_ik, limb_state)
 from screwerr.model.sources.limbs import BallClearanceSource
-from screwerr.study import _block, _param_slices, prepare, run
+from screwerr.execution.blocks import compute_block as _block, param_slices as _param_slices
+from screwerr.study import prepare, run
 
 runner = CliRunner()
 GEOM = dict(R=200.0, r=50.0, La=400.0, Lb=950.0, a1=40.0, a2=40.0)

@@ -141,3 +141,22 @@ def test_worstcase_file_bounds_every_first_order_sample(tmp_path):
     rec = json.loads((out / "run.json").read_text())
     assert rec["worst_case"]["dpos_mm"]["value"] == wc["dpos_mm_wc"].max()
     assert "worst case over the tolerance region" in r.output
+
+
+def test_a_circle_of_maximising_directions_stops_with_a_rigorous_bound():
+    """A disc alone (an interference fit leaves one pin clearance in a plane): every
+    direction of a great circle maximises, the patches left double with every level; the
+    search stops at its patch budget with value <= true maximum <= upper."""
+    import time
+
+    P = 3
+    B = np.zeros((P, 3, 2))
+    B[:, 0, 0] = B[:, 1, 1] = 0.02                       # disc of radius 0.02 in x-y
+    A = np.zeros((P, 3, 1))
+    c = np.zeros((P, 3))
+    t0 = time.perf_counter()
+    res = max_norm(A, c, np.zeros(1), [B], max_patches=20_000)
+    assert time.perf_counter() - t0 < 10
+    assert (res["value"] <= 0.02 * (1 + 1e-12)).all()
+    assert (res["upper"] >= 0.02 * (1 - 1e-12)).all()
+    assert (res["upper"] - res["value"] < 1e-3 * 0.02).all()

@@ -17,6 +17,8 @@ from __future__ import annotations
 import numpy as np
 from scipy import stats
 
+from screwerr.products.base import Finished, Product
+
 Q_LOW, Q_MID, Q_HIGH = 0.00135, 0.5, 0.99865
 CONFIDENCE = 0.95
 
@@ -87,3 +89,49 @@ def capability(spec: dict[str, float], column_of: dict[str, str], pose_out: dict
         columns=["pose", "output", "column", "limit", "n", "n_out", "out_of_spec",
                  "ci_low", "ci_high", "ppm", "cpk"])
     return {"table": table, "overall": overall}
+
+
+class Capability(Product):
+    """``capability.parquet`` and run.json ``capability`` (with ``spec:`` limits)."""
+
+    name = "capability"
+
+    @classmethod
+    def applies(cls, plan) -> bool:
+        return bool(plan.cfg.spec)
+
+    def __init__(self, plan) -> None:
+        super().__init__(plan)
+        self.spec = dict(plan.cfg.spec)
+        self.column_of = {o: plan.primary(o) for o in self.spec}
+        self._idx = [(o, plan.columns.index(self.column_of[o]), lim)
+                     for o, lim in self.spec.items()]
+        P = plan.propagator.n_poses
+        self.pose_out = {o: np.zeros(P, np.int64) for o in self.spec}
+        self.any_out = {o: 0 for o in self.spec}
+
+    def block(self, b, start, stop, x, vals):
+        beyond = {}
+        for o, j, lim in self._idx:
+            bad = np.abs(vals[:, :, j]) > lim        # NaN compares False: not counted
+            beyond[o] = (bad.sum(axis=0), int(bad.any(axis=1).sum()))
+        return beyond
+
+    def fold(self, part) -> None:
+        for o, (per_pose, n_any) in part.items():
+            self.pose_out[o] += per_pose
+            self.any_out[o] += n_any
+
+    def finish(self, run: Finished, stage) -> dict:
+        from screwerr.results.writers import units_from_columns, write_parquet
+
+        qs = run.stats.quantiles([Q_LOW, Q_MID, Q_HIGH])
+        cap = capability(self.spec, self.column_of, self.pose_out, run.res["count"],
+                         self.any_out, run.samples, qs)
+        table = cap["table"]
+        write_parquet(stage / "capability.parquet", table,
+                      units=units_from_columns(table.columns, overrides={
+                          "limit": "mm or rad (see output)"}),
+                      config_hash=self.plan.cfg.config_hash,
+                      extra_meta={"confidence": CONFIDENCE, "interval": "Clopper-Pearson"})
+        return {"capability": cap["overall"]}

@@ -114,6 +114,10 @@ def evaluate_checks(checks: Iterable[Check | str],
                                  f"computed in this run")
             results.append(row)
             continue
+        if entry.get("value") is None:             # NaN at every pose
+            row["reason"] = "the statistic has no value (no valid samples at any pose)"
+            results.append(row)
+            continue
         value = float(entry["value"])
         row["value"] = value
         row["pose"] = None if entry.get("pose") is None else int(entry["pose"])

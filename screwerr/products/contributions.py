@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from screwerr.products.base import Finished, Product
 from screwerr.propagation.serial import COLUMNS
 
 OUTPUTS = [c for c in COLUMNS if c not in ("dpos_mm", "drot_rad")] + ["dpos_mm_ms",
@@ -79,7 +80,7 @@ def long_table(c: dict):
     src = np.array([g[0] for g in c["groups"]], dtype=object)
     par = np.array([g[1] for g in c["groups"]], dtype=object)
     return pd.DataFrame({
-        "pose": np.repeat(np.arange(P), O * G),
+        "pose": np.repeat(np.arange(P, dtype=np.int64), O * G),
         "source": np.tile(src, P * O),
         "parameter": np.tile(par, P * O),
         "output": np.tile(np.repeat(np.array(c["outputs"], dtype=object), G), P),
@@ -110,3 +111,29 @@ def ranking_by_source(c: dict, output: str) -> list[dict]:
         by[src] = by.get(src, 0.0) + float(x)
     return [{"source": k, "share": (x / total) if total > 0 else 0.0}
             for k, x in sorted(by.items(), key=lambda kv: -kv[1])]
+
+
+class Contributions(Product):
+    """``contributions.parquet`` and run.json ``contributions``, ``contributions_by_source``."""
+
+    name = "contributions"
+
+    def finish(self, run: Finished, stage) -> dict:
+        from screwerr.results.writers import units_from_columns, write_parquet
+
+        plan = self.plan
+        c = contributions(plan.propagator.jacobian, plan.sources)
+        table = long_table(c)
+        units = units_from_columns(table.columns,
+                                   overrides={"contribution": "output unit squared"})
+        write_parquet(stage / "contributions.parquet", table, units=units,
+                      config_hash=plan.cfg.config_hash,
+                      extra_meta={"model": "first order, independent sources"})
+        outs = ("dpos_mm_ms", "drot_rad_ms")
+        rec = {"contributions": {o: ranking(c, o) for o in outs},
+               "contributions_by_source": {o: ranking_by_source(c, o) for o in outs}}
+        if plan.cfg.sampling.correlations:
+            rec["contributions_note"] = ("shares assume independent parameters; the "
+                                         "correlated groups of sampling.correlations are "
+                                         "not accounted for in them")
+        return rec

@@ -31,6 +31,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from screwerr.products.base import Finished, Product
+
 
 def regions(sources) -> dict:
     """Region of every screw magnitude, in column order: centres (m,), half-widths (m,)
@@ -84,8 +86,14 @@ _FACES = np.array([[0, 1, 2], [1, 2, 0], [2, 0, 1]])      # face normal axis, in
 
 
 def max_norm(A, c, half, Bs, rtol: float = 1e-9, n0: int = 6,
-             max_levels: int = 40) -> dict:
-    """Certified ``max_{y in K} |y|`` per pose: {"value", "upper": (P,), "u": (P, 3)}."""
+             max_levels: int = 40, max_patches: int = 1_000_000) -> dict:
+    """Certified ``max_{y in K} |y|`` per pose: {"value", "upper": (P,), "u": (P, 3)}.
+
+    Where the maximum is attained on a whole curve of directions (a region K symmetric
+    about an axis: a disc alone, or a disc beside segments along its normal) the patches
+    left after pruning double with every level; once more than ``max_patches`` would be
+    left the search stops, and ``upper`` (always a rigorous bound) is then looser than
+    ``rtol`` (the caller reports how much)."""
     P = A.shape[0]
     g = (np.arange(n0) + 0.5) / n0 * 2.0 - 1.0
     ga, gb = [x.ravel() for x in np.meshgrid(g, g, indexing="ij")]
@@ -127,6 +135,8 @@ def max_norm(A, c, half, Bs, rtol: float = 1e-9, n0: int = 6,
         if keep.any():
             np.maximum.at(upper, pose[keep], ub[keep])
         else:
+            break
+        if 4 * int(keep.sum()) > max_patches:
             break
         pts, pose, w = pts[keep], pose[keep], w[keep]
         face, ia, ib = face[keep], ia[keep], ib[keep]
@@ -182,3 +192,39 @@ def worst_case(prop, sources, rtol: float = 1e-9) -> dict:
             ex[k0:k1] = vals[np.arange(k1 - k0), np.arange(k0, k1), col]
         out[f"{name}_wc_exact"] = ex
     return out
+
+
+class WorstCase(Product):
+    """``worstcase.parquet`` and run.json ``worst_case``."""
+
+    name = "worst_case"
+
+    def finish(self, run: Finished, stage) -> dict:
+        from screwerr.results.writers import units_from_columns, write_parquet
+
+        import pandas as pd
+
+        plan, t_s = self.plan, run.t_s
+        wc = worst_case(plan.propagator, plan.sources)
+        table = {"pose": np.arange(run.n_poses, dtype=np.int64), "t_s": t_s}
+        for k, c in enumerate(("dx_mm", "dy_mm", "dz_mm", "rx_rad", "ry_rad", "rz_rad")):
+            table[f"{c}_wc_min"] = wc["wc_min"][:, k]
+            table[f"{c}_wc_max"] = wc["wc_max"][:, k]
+        for c in ("dpos_mm", "drot_rad"):
+            for end in ("wc", "wc_upper", "wc_exact"):
+                table[f"{c}_{end}"] = wc[f"{c}_{end}"]
+        write_parquet(stage / "worstcase.parquet", pd.DataFrame(table),
+                      units=units_from_columns(list(table)),
+                      config_hash=plan.cfg.config_hash,
+                      extra_meta={"model": "first order over the tolerance region, exact "
+                                  "model at the extreme points", "rtol": 1e-9})
+        out = {}
+        for c in ("dpos_mm", "drot_rad"):
+            i = int(wc[f"{c}_wc"].argmax())
+            out[c] = {"value": float(wc[f"{c}_wc"][i]), "pose": i, "t_s": float(t_s[i]),
+                      "certified_upper": float(wc[f"{c}_wc_upper"].max()),
+                      "rtol_reached": float(np.max(
+                          (wc[f"{c}_wc_upper"] - wc[f"{c}_wc"])
+                          / np.maximum(np.abs(wc[f"{c}_wc"]), 1e-300))),
+                      "exact_at_extreme": float(wc[f"{c}_wc_exact"][i])}
+        return {"worst_case": out}

@@ -28,8 +28,14 @@ BLOCK = 1024
 _TINY = 2.0**-54
 
 
+def n_blocks(n_samples: int, block: int = BLOCK) -> int:
+    """How many fixed blocks cover ``n_samples``."""
+    return -(-n_samples // block)
+
+
 def block_ranges(n_samples: int, block: int = BLOCK) -> list[tuple[int, int]]:
-    """``[(start, stop), ...]`` of the fixed blocks covering ``n_samples``."""
+    """``[(start, stop), ...]`` of the fixed blocks covering ``n_samples`` (for tests and
+    small studies; runs enumerate blocks lazily)."""
     return [(s, min(s + block, n_samples)) for s in range(0, n_samples, block)]
 
 

@@ -1,0 +1,1 @@
+"""Where blocks run: in-process threads (local), one block's computation (blocks)."""

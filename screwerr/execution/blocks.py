@@ -1,0 +1,247 @@
+"""One block of samples: draw the parameters, map them to screw magnitudes, propagate
+(exact and/or first order), scanning each chunk into the statistics while it is in cache.
+
+A block is the unit of work everywhere (threads here, Dask tasks beyond one machine): its
+samples come from its own random stream (:func:`screwerr.sampling.blocks.draw`), so its
+numbers do not depend on which worker computes it or when.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+from numba import njit
+
+from screwerr.propagation import serial_kernels as kernels
+from screwerr.sampling import blocks as sampling
+from screwerr.statistics.streaming import scan_rows
+
+# rows per product chunk; a multiple of stats.RUN, as scanned row ranges must start at
+# run boundaries (tests check it)
+_CHUNK = kernels.CHUNK
+
+
+def compute_block(plan, b: int, start: int, stop: int, out: np.ndarray | None = None,
+           scan=None):
+    """Sample and propagate one block: returns (x params, values (S, P, C)).
+
+    ``out`` (at least (S, P, C)) is filled when given (a recycled buffer).  ``scan`` (a
+    :class:`~screwerr.statistics.streaming.BlockScan` of ``out``) gets the rows: the serial exact and
+    the first-order models scan each chunk of ``_CHUNK`` samples as they fill it, while
+    it is in cache; the others fill the whole block, then scan it.
+    """
+    params = plan.params
+    n = stop - start
+    x = sampling.draw(plan.seed, plan.method, b, n, plan.param_table, plan.copula,
+                      block=plan.block_size)
+    if plan.nested is not None:
+        unit_values(plan, x, start, stop)
+    prop = plan.propagator
+    delta = plan.screw_map(x, prop.scratch("delta", (n, prop.m))) if params else \
+        np.zeros((n, 0))
+    if out is None:
+        out = np.empty((n, prop.n_poses, len(plan.columns)))
+    vals = out[:n]
+    if plan.model == "linear" and prop.m and scan is not None:
+        _scanned_block(prop.linear, _linear_rows_scanned, prop.linear_work, delta, vals,
+                       scan)
+    elif plan.model == "exact" and not plan.parallel and prop.m and scan is not None:
+        _scanned_block(prop.exact, _exact_rows_scanned, prop.exact_work, delta, vals, scan)
+    else:
+        if plan.model == "both":
+            prop.exact(delta, vals[:, :, :8])
+            prop.linear(delta, vals[:, :, 8:])
+        else:
+            (prop.exact if plan.model == "exact" else prop.linear)(delta, vals)
+        if scan is not None:
+            scan.rows(0, n)
+    return x, vals
+
+
+def _scanned_block(model, scanned, work, delta: np.ndarray, vals: np.ndarray,
+                   scan) -> None:
+    """A model on a block and its statistics scan in one compiled call (``scanned``, on
+    the operands ``work(delta)``), each chunk scanned while in cache: the GIL is taken
+    once per block, not once per chunk and kernel (each hand-over costs tens of
+    microseconds between two busy workers). Without a per-row scan (exact-mode
+    statistics) the propagator's own ``model`` call, then the scan."""
+    args = scan.compiled_rows()
+    if args is None:
+        model(delta, vals)
+        scan.rows(0, vals.shape[0])
+        return
+    scanned(delta, *work(delta), vals, _CHUNK, args)
+    scan.rows_done()
+
+
+@njit(cache=True, nogil=True)
+def _linear_rows_scanned(delta, A, T, B, G, vals, chunk, args):  # pragma: no cover
+    """:func:`kernels.linear_rows`, each chunk scanned into the statistics
+    (:func:`~screwerr.statistics.streaming.scan_rows`) while in cache."""
+    kernels.linear_start(delta, A, T)
+    for i0 in range(0, vals.shape[0], chunk):
+        i1 = min(vals.shape[0], i0 + chunk)
+        kernels.linear_chunk(T, B, G, vals, i0, i1)
+        scan_rows(args, i0, i1)
+
+
+@njit(cache=True, nogil=True)
+def _exact_rows_scanned(delta, W, tw, consts, prog, F, cqT, sqT, qvT, jtype, R0, p0, vals,
+                        chunk, args):  # pragma: no cover
+    """:func:`kernels.exact_rows`, each chunk scanned into the statistics while in
+    cache."""
+    kernels.exact_factors(delta, W, tw, consts, prog, F)
+    for i0 in range(0, vals.shape[0], chunk):
+        i1 = min(vals.shape[0], i0 + chunk)
+        kernels.serial_exact(F[i0:i1], cqT, sqT, qvT, jtype, R0, p0, vals[i0:i1])
+        scan_rows(args, i0, i1)
+
+
+
+def unit_values(plan, x: np.ndarray, start: int, stop: int) -> None:
+    """Nested sampling: overwrite the per-unit columns of x (samples start..stop) with
+    their unit's values, drawn from the unit streams (BLOCK units per stream block)."""
+    cols = [j for j, p in enumerate(plan.params) if p.vary == "unit"]
+    if not cols:
+        return
+    M = plan.nested[1]
+    unit = np.arange(start, stop) // M
+    for ub in range(unit[0] // sampling.BLOCK, unit[-1] // sampling.BLOCK + 1):
+        uu = plan.copula.apply(sampling.unit_uniforms(plan.seed, plan.method, ub,
+                                                      len(plan.params)))
+        xu = plan.param_table.ppf(uu)
+        rows = (unit // sampling.BLOCK) == ub
+        x[np.ix_(rows, cols)] = xu[np.ix_(unit[rows] % sampling.BLOCK, cols)]
+
+
+def param_slices(plan) -> list[slice]:
+    out, i = [], 0
+    for s in plan.sources:
+        out.append(slice(i, i + len(s.params)))
+        i += len(s.params)
+    return out
+
+
+def warm_up(plan) -> float:
+    """Compile the kernels a run of ``plan`` calls, and only those (numba; cached on disk
+    after the first run, then only loaded), on a tiny block of the real shapes, so that
+    timings measure the run itself. Returns the seconds it took.
+
+    What a run calls: this plan's block (its sampling, screw map and model, scanned into
+    statistics of the quantile mode the run's :class:`PoseStats` takes: exact when
+    ``samples x poses`` is small, histograms above), the ISO 9283 statistics of nested
+    sampling (their own mode, whole blocks scanned) and the exact model on one row (the
+    worst case of every run calls it)."""
+    from screwerr.statistics.streaming import PoseStats
+
+    t0 = time.perf_counter()
+    prop = plan.propagator
+    P, C = prop.n_poses, len(plan.columns)
+    n = max(1, min(plan.samples, 4))
+
+    def stats(exact: bool) -> PoseStats:
+        return PoseStats(P, plan.columns, n_samples_total=n,
+                         exact_limit=10**18 if exact else -1)
+
+    st = stats(_exact_quantiles(plan.samples, P))
+    buf = np.empty((n, P, C))
+    scan = st.scanner(buf, start=0)                 # the engine's scanned block
+    _x, vals = compute_block(plan, 0, 0, n, buf, scan=scan)
+    st.fold(scan.close())
+    st.result()
+    if plan.nested is not None:                     # ISO 9283: PoseStats.scan of blocks
+        iso = stats(_exact_quantiles(plan.nested[0], P))
+        iso.update(vals)
+        iso.result()
+    if prop.m:
+        prop.exact(np.zeros((1, prop.m)))           # the worst case's exact model
+    return time.perf_counter() - t0
+
+
+def needs_compile(plan) -> bool:
+    """Whether a run of ``plan`` will compile kernels: true when one of the kernels it
+    certainly calls (:func:`plan_kernels`) is neither compiled in this process nor in
+    numba's on-disk cache for its current source and this CPU. Cheap: it reads the cache
+    index files (``__pycache__/<module>.<function>-<line>.pyXY.nbi``, or under
+    ``NUMBA_CACHE_DIR``); nothing is compiled or loaded."""
+    return not all(_cached(k) for k in plan_kernels(plan))
+
+
+def compile_estimate_s(plan) -> float:
+    """A rough figure (s) for what compiling the kernels of a run of ``plan`` takes:
+    about 20 s where the histogram statistics (most of it) are to compile, else about
+    10 s (measured for the shipped configs, one core of a 2-core VM: 16-26 s and 7-13
+    s)."""
+    from screwerr.statistics import streaming as st
+
+    hist = (st._hist_scan, st._hist_fit_count, st._order_stats, st._merge_counts)
+    return 20.0 if any(k in hist and not _cached(k) for k in plan_kernels(plan)) else 10.0
+
+
+def plan_kernels(plan) -> list:
+    """The ``@njit(cache=True)`` kernels a run of ``plan`` certainly calls, whose compiling
+    is most of a first run's wait: the statistics of its quantile mode(s), the sampling,
+    the serial models and the engine's scanned blocks. A parallel mechanism's Newton
+    solvers (chosen pose by pose) and small helpers are left out: they compile too, in
+    :func:`warm_up`, but are not checked. Every kernel listed here is one that
+    :func:`warm_up` compiles (tests check it), so a warm cache gives ``needs_compile``
+    false."""
+    from screwerr.statistics import streaming as st
+
+    P = plan.propagator.n_poses
+    exact_stats = _exact_quantiles(plan.samples, P)
+    modes = {exact_stats}
+    if plan.nested is not None:
+        modes.add(_exact_quantiles(plan.nested[0], P))
+    out = [st._fold_block]
+    for exact in sorted(modes):
+        out += ([st._local_shift, st._block_sums] if exact else
+                [st._hist_scan, st._hist_fit_count, st._final_grid, st._merge_counts,
+                 st._order_stats])
+    if plan.params:
+        fused = plan.method == "random" and not plan.copula.groups
+        out.append(sampling._random_ppf if fused else sampling._ppf_table)
+        if plan.nested is not None and fused and any(p.vary == "unit" for p in plan.params):
+            out.append(sampling._ppf_table)          # the units' own parameters
+    m = plan.propagator.m
+    if not plan.parallel and m:
+        out.append(kernels.exact_rows)               # exact model (the worst case's too)
+        if plan.model == "exact" and not exact_stats:
+            out.append(_exact_rows_scanned)
+        if plan.model == "linear":
+            out.append(kernels.linear_rows if exact_stats else _linear_rows_scanned)
+        if plan.model == "both":
+            out.append(kernels.linear_rows)
+    return out
+
+
+def _exact_quantiles(n_samples: int, n_poses: int) -> bool:
+    """Whether a :class:`~screwerr.statistics.streaming.PoseStats` of that size (default
+    ``exact_limit``, as the run makes it) keeps every value for exact quantiles."""
+    from screwerr.statistics.streaming import PoseStats
+
+    return n_samples * n_poses <= PoseStats.__init__.__kwdefaults__["exact_limit"]
+
+
+def _cached(kernel) -> bool:
+    """Whether ``kernel`` (a numba dispatcher) needs no compiling: it has a compiled
+    version in this process, or numba's on-disk cache index holds one for the kernel's
+    current source (the index is keyed by the source file's stamp, the bytecode's hash
+    and the CPU's codegen tuple; any signature counts). Not a dispatcher (numba's JIT
+    disabled) or numba internals not as expected: true (nothing to announce)."""
+    if getattr(kernel, "signatures", None):
+        return True
+    cache = getattr(kernel, "_cache", None)
+    index_file = getattr(cache, "_cache_file", None)
+    if cache is None or not hasattr(kernel, "targetctx"):
+        return True
+    if index_file is None:                           # cache=False: compiled every run
+        return False
+    try:
+        _sig, cpu, code = cache._index_key(None, kernel.targetctx.codegen())
+        index = index_file._load_index()             # {} when missing or stale
+    except Exception:                                # pragma: no cover - numba changed
+        return True
+    return any(isinstance(k, tuple) and len(k) == 3 and k[1] == cpu and k[2] == code
+               for k in index)
