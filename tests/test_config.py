@@ -375,8 +375,6 @@ def test_distribution_forms(tmp_path):
     assert (d.kind, d.low, d.high, d.sigma) == ("truncnormal", -0.03, 0.03, 0.01)
     d = _dist(tmp_path, {"tol": 0.05, "sigma": 0.01})
     assert (d.kind, d.low, d.high, d.sigma) == ("normal", -0.05, 0.05, 0.01)
-    d = _dist(tmp_path, {"sigma": 0.01, "distribution": "uniform"})
-    assert d.kind == "uniform" and d.high == pytest.approx(math.sqrt(3) * 0.01)
     assert _dist(tmp_path, {"value": 0.2}) == Dist.fixed(0.2)
     assert _dist(tmp_path, {"value": "20 um", "distribution": "fixed"}) == Dist.fixed(0.02)
     assert _dist(tmp_path, 0.2, "fixed") == Dist.fixed(0.2)
@@ -408,7 +406,16 @@ def test_asymmetric_bands(tmp_path):
     ("±0.05 mm", "fixed", r"distribution 'fixed' takes one value, not a band"),
     ({"value": 0.1, "distribution": "normal"}, None, r"value: is a fixed error; distribution "
                                                      r"'normal' takes tol: or sigma:"),
-    ({"tol": 0.05, "sigma": 0.01}, "uniform", r"sigma: applies to normal and truncnormal"),
+    ({"tol": 0.05, "sigma": 0.01}, "uniform", r"params.a.sigma', line \d+: sigma: applies to "
+                                              r"normal and truncnormal; a uniform "
+                                              r"distribution is set by its band alone: give "
+                                              r"tol: \(the half-width; ±√3 sigma"),
+    ({"sigma": 0.01}, "uniform", r"params.a.sigma', line \d+: sigma: applies to normal and "
+                                 r"truncnormal; a uniform distribution is set by its band "
+                                 r"alone: give tol:"),                   # alike, with or without tol
+    ({"sigma": 0.01, "distribution": "triangular"}, None,
+     r"params.a.sigma', line \d+: sigma: applies to normal and truncnormal; a triangular "
+     r"distribution is set by its band alone: give tol: \(the half-width; ±√6 sigma"),
     ({"sigma": "-1 um"}, None, r"params.a.sigma', line \d+: sigma must not be negative"),
     ({}, None, r"expected tol:, sigma: or value:"),
     ([0.05], None, r"expected a tolerance like '±0.05 mm', a number, or a mapping"),

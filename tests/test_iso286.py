@@ -290,6 +290,7 @@ def test_fit_40_H7_g6():
         "clearance_min_um": 9.0,
         "clearance_max_um": 50.0,
         "kind": "clearance",
+        "fit_kind": "clearance",
     }
 
 

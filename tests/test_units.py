@@ -5,12 +5,13 @@ from __future__ import annotations
 import math
 
 import pytest
-from hypothesis import given
+from hypothesis import assume, given
 from hypothesis import strategies as st
 
 from screwerr.errors import UnitError
-from screwerr.maths.units import (ANGLE_UNITS, LENGTH_UNITS, from_library, parse_band,
-                            parse_quantity, to_library, unit_names)
+from screwerr.maths.units import (ANGLE_UNITS, LENGTH_UNITS, LIMITS, UNIT_SPELLINGS,
+                            canonical_unit, from_library, parse_band, parse_quantity,
+                            to_library, unit_names)
 
 DEG = math.pi / 180
 
@@ -172,6 +173,7 @@ def test_unit_tables():
 def test_length_round_trip(x, unit):
     assert from_library(to_library(x, unit, "length"), unit, "length") == \
         pytest.approx(x, rel=1e-12, abs=1e-300)
+    assume(abs(to_library(x, unit, "length")) <= LIMITS["length"])
     assert parse_quantity(f"{x!r} {unit}", "length", "mm") == to_library(x, unit, "length")
 
 
@@ -180,4 +182,46 @@ def test_length_round_trip(x, unit):
 def test_angle_round_trip(x, unit):
     assert from_library(to_library(x, unit, "angle"), unit, "angle") == \
         pytest.approx(x, rel=1e-12, abs=1e-300)
+    assume(abs(to_library(x, unit, "angle")) <= LIMITS["angle"])
     assert parse_quantity(x, "angle", unit) == to_library(x, unit, "angle")
+
+
+@pytest.mark.parametrize("value, kind, default", [
+    ("1e200", "length", "mm"), (1e200, "length", "mm"), ("2e6 mm", "length", "mm"),
+    ("1001 m", "length", "mm"), (2e6, "angle", "deg"), ("1e10 s", "time", "s"),
+    ("2e6 mm/s", "length", "mm"),
+])
+def test_absurd_magnitudes_are_refused(value, kind, default):
+    with pytest.raises(UnitError, match=r"\(beyond ±1e\d [a-z/]+.*, the largest \w+ "
+                                        r"accepted\)$"):
+        parse_quantity(value, kind, default, rate=str(value).endswith("/s"))
+    with pytest.raises(UnitError, match="not a finite number"):
+        parse_quantity("1e400 mm", "length", "mm")
+    assert parse_quantity("1e6 mm", "length", "mm") == 1e6          # the limit itself
+    with pytest.raises(UnitError, match=r"the largest length accepted"):
+        parse_band("±1e200 mm", "length", "mm")
+
+
+@pytest.mark.parametrize("spelling, kind, canonical", [
+    ("um", "length", "um"), ("µm", "length", "um"), ("μm", "length", "um"),
+    ("micron", "length", "um"), ("microns", "length", "um"), ("micrometre", "length", "um"),
+    ("MM", "length", "mm"), ("inch", "length", "in"), ("°", "angle", "deg"),
+    ("degrees", "angle", "deg"), ("Deg", "angle", "deg"), ("arcseconds", "angle", "arcsec"),
+    ("µrad", "angle", "urad"),
+])
+def test_one_spelling_table_for_values_and_defaults(spelling, kind, canonical):
+    """A spelling is accepted alike as a value's unit and as the default unit."""
+    assert UNIT_SPELLINGS[kind].get(spelling, canonical) == canonical
+    assert canonical_unit(spelling, kind) == canonical
+    one = to_library(1.0, canonical, kind)
+    assert parse_quantity(f"12 {spelling}", kind, "mm" if kind == "length" else "deg") \
+        == pytest.approx(12 * one, rel=1e-15)
+    assert parse_quantity(12, kind, spelling) == pytest.approx(12 * one, rel=1e-15)
+
+
+def test_unknown_default_unit_names_the_choices():
+    with pytest.raises(UnitError, match=r"unknown length unit 'deg' \(an angle unit\); "
+                                        r"expected one of mm, um, m, cm, in"):
+        canonical_unit("deg", "length")
+    with pytest.raises(UnitError, match="is ambiguous"):
+        parse_quantity("3 '", "angle", "deg")

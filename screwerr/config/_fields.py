@@ -16,12 +16,13 @@ from __future__ import annotations
 
 import difflib
 import math
+import re
 from contextvars import ContextVar
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Annotated, Any, Iterable, NoReturn, Union
 
-from pydantic import (BaseModel, ConfigDict, PlainSerializer, PlainValidator, conlist,
+from pydantic import (BaseModel, ConfigDict, Field, PlainSerializer, PlainValidator, conlist,
                       model_validator)
 from pydantic_core import PydanticCustomError
 
@@ -137,7 +138,14 @@ def number(value: Any, what: str = "a number") -> float:
         raise Problem(f"expected {what}, got {describe(value)}") from None
     if not math.isfinite(out):
         raise Problem(f"expected {what}, got {describe(value)} (not a finite number)")
+    if abs(out) > MAX_NUMBER:
+        raise Problem(f"expected {what}, got {describe(value)} (beyond ±{MAX_NUMBER:g}, the "
+                      f"largest plain number accepted)")
     return out
+
+
+MAX_NUMBER = 1e12         # plain numbers without a unit (axis directions, rates in Hz)
+_INT_TEXT = re.compile(r"\s*[+-]?\d{1,300}(?:_\d+)*\s*")
 
 
 def integer(value: Any, minimum: int) -> int:
@@ -146,6 +154,8 @@ def integer(value: Any, minimum: int) -> int:
         raise Problem(f"expected {what}, got {describe(value)}")
     if isinstance(value, int):
         out = value
+    elif isinstance(value, str) and _INT_TEXT.fullmatch(value):
+        out = int(value.replace("_", ""))               # exact, however long
     elif isinstance(value, (float, str)):
         try:
             f = float(value.replace("_", "") if isinstance(value, str) else value)
@@ -302,9 +312,11 @@ Vec3Angle = Annotated[tuple[float, float, float],
                       _AS_LIST]
 Screw = Annotated[tuple[float, float, float, float, float, float],
                   PlainValidator(_plain(_screw), json_schema_input_type=_List6), _AS_LIST]
-PosInt = Annotated[int, PlainValidator(_plain(_int_at_least(1)), json_schema_input_type=int),
+PosInt = Annotated[int, PlainValidator(_plain(_int_at_least(1)),
+                                       json_schema_input_type=Annotated[int, Field(ge=1)]),
                    _AS_INT]
-NonNegInt = Annotated[int, PlainValidator(_plain(_int_at_least(0)), json_schema_input_type=int),
+NonNegInt = Annotated[int, PlainValidator(_plain(_int_at_least(0)),
+                                          json_schema_input_type=Annotated[int, Field(ge=0)]),
                       _AS_INT]
 Text = Annotated[str, PlainValidator(_plain(_name), json_schema_input_type=str), _AS_STR]
 

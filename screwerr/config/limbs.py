@@ -37,12 +37,19 @@ class _ParallelBase(Model):
     def _build(self) -> pm.ParallelMechanism:  # pragma: no cover - every kind has one
         raise NotImplementedError
 
+    def _check(self) -> None:
+        """Checks of the keys themselves (fail() at the key), run before building."""
+
     @model_validator(mode="after")
     def _try_build(self):
+        self._check()
         try:
             self.model()
-        except ValueError as exc:
-            fail(str(exc))
+        except (ValueError, ArithmeticError) as exc:       # LinAlgError is a ValueError
+            # "Lb is too short: ...": the message names the key it is about
+            msg = str(exc)
+            first = msg.split(" ", 1)[0]
+            fail(msg, *((first,) if first in type(self).model_fields else ()))
         return self
 
     @property
@@ -61,15 +68,13 @@ class DeltaMechanism(_ParallelBase):
     a1: Length = 0.0
     a2: Length = 0.0
 
-    @model_validator(mode="after")
-    def _positive(self):
+    def _check(self) -> None:
         for key in ("R", "La", "Lb"):
             if not getattr(self, key) > 0:
-                fail(f"expected a positive length, got {getattr(self, key)} mm", key)
+                fail(f"expected a positive length, got {getattr(self, key):g} mm", key)
         for key in ("r", "a1", "a2"):
             if getattr(self, key) < 0:
-                fail(f"expected a length >= 0, got {getattr(self, key)} mm", key)
-        return self
+                fail(f"expected a length >= 0, got {getattr(self, key):g} mm", key)
 
     def _build(self):
         return pm.delta(self.R, self.r, self.La, self.Lb, self.a1, self.a2, tool=self._tool())
@@ -95,8 +100,7 @@ class GoughStewartMechanism(_ParallelBase):
     platform_spacing: Angle = 0.2617993877991494
     home: Optional[Placement] = None
 
-    @model_validator(mode="after")
-    def _anchors(self):
+    def _check(self) -> None:
         pts = self.base_points is not None or self.platform_points is not None
         radii = self.base_radius is not None or self.platform_radius is not None
         if pts and radii:
@@ -116,7 +120,6 @@ class GoughStewartMechanism(_ParallelBase):
                 v = getattr(self, key)
                 if v is None or not v > 0:
                     fail("expected a positive radius", key)
-        return self
 
     def anchors(self) -> tuple[np.ndarray, np.ndarray]:
         if self.base_points is not None:

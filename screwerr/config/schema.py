@@ -22,14 +22,16 @@ from pathlib import Path
 from typing import Annotated, Any, Literal, Optional, Union
 
 import numpy as np
-from pydantic import (BaseModel, ConfigDict, Field, PlainSerializer, PlainValidator, PrivateAttr,
+from pydantic import (BaseModel, BeforeValidator, ConfigDict, Field, PlainSerializer,
+                      PlainValidator, PrivateAttr,
                       ValidationInfo, field_serializer, field_validator, model_validator)
 
 from screwerr.products.checks import Check, parse_check
 from screwerr.sampling.distributions import KINDS as DIST_KINDS
 from screwerr.sampling.distributions import Dist
 from screwerr.errors import ScrewerrError
-from screwerr.maths.units import ANGLE_UNITS, LENGTH_UNITS, describe
+from screwerr.maths.units import (ANGLE_UNITS, LENGTH_UNITS, UNIT_SPELLINGS, canonical_unit,
+                                  describe)
 from screwerr.config._fields import (CONTEXT, Angle, Context, Frequency, Length, NonNegInt, NonNegLength,
                       NumOrStr, PosInt, PositiveTime, Problem, Screw, Text, Vec3,
                       Vec3Length, _plain, band, context, fail, names_short,
@@ -38,7 +40,7 @@ from screwerr.config._fields import Model as _Model
 from screwerr.config._fields import Placement
 from screwerr.config.limbs import (DeltaMechanism, GenericParallelMechanism, GoughStewartMechanism,
                        RupuMechanism, Spherical2Mechanism)
-from screwerr.config.platform import CartesianGrid, CartesianPath
+from screwerr.config.platform import MAX_POSES, CartesianGrid, CartesianPath
 
 __all__ = [
     "Units", "Placement", "Joint", "SerialMechanism", "Mechanism",
@@ -91,22 +93,33 @@ DistKind = Annotated[Optional[str], PlainValidator(
 
 
 # -- units and placements -------------------------------------------------------------------
+def _unit_spelling(kind: str):
+    """A before-validator: any spelling of :data:`~screwerr.maths.units.UNIT_SPELLINGS`
+    (the table value strings use too) -> the canonical unit name."""
+    def canonical(v: Any) -> Any:
+        if not isinstance(v, str):
+            return v
+        try:
+            return canonical_unit(v, kind)
+        except ScrewerrError as exc:
+            fail(str(exc))
+    return canonical
+
+
+_LENGTH_SPELLINGS = Literal[tuple(UNIT_SPELLINGS["length"])]    # type: ignore[valid-type]
+_ANGLE_SPELLINGS = Literal[tuple(UNIT_SPELLINGS["angle"])]      # type: ignore[valid-type]
+
+
 class Units(_Model):
     """Default units of bare numbers: ``length`` (mm, um, m, cm, in), ``angle``
-    (deg, rad, mrad, urad, arcmin, arcsec)."""
+    (deg, rad, mrad, urad, arcmin, arcsec); any spelling a value string takes
+    (``µm``, ``micron``, ``°``, ``degrees``) is accepted alike and stored canonical."""
 
-    length: Literal["mm", "um", "m", "cm", "in"] = "mm"
-    angle: Literal["deg", "rad", "mrad", "urad", "arcmin", "arcsec"] = "deg"
-
-    @field_validator("length", mode="before")
-    @classmethod
-    def _micro(cls, v: Any) -> Any:
-        return "um" if v in ("µm", "μm") else v
-
-    @field_validator("angle", mode="before")
-    @classmethod
-    def _degree(cls, v: Any) -> Any:
-        return "deg" if v == "°" else v
+    length: Annotated[Literal["mm", "um", "m", "cm", "in"], BeforeValidator(
+        _unit_spelling("length"), json_schema_input_type=_LENGTH_SPELLINGS)] = "mm"
+    angle: Annotated[Literal["deg", "rad", "mrad", "urad", "arcmin", "arcsec"],
+                     BeforeValidator(_unit_spelling("angle"),
+                                     json_schema_input_type=_ANGLE_SPELLINGS)] = "deg"
 
 
 assert tuple(Units.model_fields["length"].annotation.__args__) == tuple(LENGTH_UNITS)
@@ -178,7 +191,7 @@ class SerialMechanism(_Model):
             return data
         conv = data.get("convention")
         joints = data.get("joints")
-        if conv not in _JOINT_KEYS or not isinstance(joints, list):
+        if not isinstance(conv, str) or conv not in _JOINT_KEYS or not isinstance(joints, list):
             return data
         own = _JOINT_KEYS[conv]
         allowed = ("name", "type") + own
@@ -327,15 +340,19 @@ def _looks_like_band(v: Any) -> bool:
     return t.startswith(("±", "+-", "+/-")) or "/" in t
 
 
+_BAND_ONLY = {"uniform": ("√3", "1.732"), "triangular": ("√6", "2.449")}
+
+
 def resolve_tolerance_value(raw: Any, quantity_kind: str, entry_kind: str | None) -> Dist:
     """One tolerance value -> :class:`Dist` (library units); raises :class:`Problem`.
 
     ``raw``: a number or string (a band, ``±x`` for a bare magnitude), or a mapping
     ``{tol, sigma, value, distribution}``.  The kind is the value's own
     ``distribution``, else ``entry_kind``, else normal.  A band with normal or
-    truncnormal is ±3 sigma; ``{sigma: s}`` alone is a normal with band ±3 s (uniform
-    and triangular take the band with that standard deviation, ±√3 s and ±√6 s);
-    ``{value: v}`` (or any value with kind fixed) is fixed.
+    truncnormal is ±3 sigma; ``{sigma: s}`` alone is a normal (truncnormal: cut at ±3 s);
+    uniform and triangular are set by their band alone, so ``sigma:`` with them is
+    refused, with or without ``tol:``; ``{value: v}`` (or any value with kind fixed) is
+    fixed.
     """
     if isinstance(raw, dict):
         for key in raw:
@@ -376,23 +393,25 @@ def resolve_tolerance_value(raw: Any, quantity_kind: str, entry_kind: str | None
             if sigma < 0:
                 raise Problem(f"sigma must not be negative, got {describe(raw['sigma'])}",
                               "sigma")
+            if kind in _BAND_ONLY:
+                # with or without tol: alike (a sigma means nothing for these bands)
+                raise Problem(f"sigma: applies to normal and truncnormal; a {kind} "
+                              f"distribution is set by its band alone: give tol: (the "
+                              f"half-width; ±{_BAND_ONLY[kind][0]} sigma ≈ "
+                              f"{_BAND_ONLY[kind][1]} × sigma has that standard deviation)",
+                              "sigma")
         if has["tol"]:
             try:
                 low, high = band(raw["tol"], quantity_kind)
             except Problem as p:
                 raise p.within("tol") from None
             if sigma is not None:
-                if kind in ("uniform", "triangular"):
-                    raise Problem(f"sigma: applies to normal and truncnormal; a {kind} "
-                                  f"distribution is set by its band tol:", "sigma")
                 return Dist.from_band(low, high, kind, sigma=sigma)
             return Dist.from_band(low, high, kind)
         assert sigma is not None
-        half = {"normal": 3.0, "truncnormal": 3.0, "uniform": math.sqrt(3.0),
-                "triangular": math.sqrt(6.0)}[kind] * sigma
         if kind == "normal":
             return Dist.normal(0.0, sigma)
-        return Dist.from_band(-half, half, kind, sigma=sigma)
+        return Dist.from_band(-3.0 * sigma, 3.0 * sigma, kind, sigma=sigma)
     if isinstance(raw, bool) or not isinstance(raw, (int, float, str)):
         raise Problem(f"expected a tolerance like '±0.05 mm', a number, or a mapping "
                       f"{{tol: x}}, {{sigma: s}}, {{value: v}}, got {describe(raw)}")
@@ -662,6 +681,42 @@ class ClearanceTolerance(_JointEntry):
     @property
     def fit_obj(self) -> Any:
         return self._fit_obj
+
+    @property
+    def clearance_range_mm(self) -> tuple[float, float]:
+        """The smallest and largest diametral clearance of the bands, ``hole - pin`` (mm;
+        negative: interference)."""
+        if self._fit_obj is not None:
+            return (self._fit_obj.clearance_min_um / 1000.0,
+                    self._fit_obj.clearance_max_um / 1000.0)
+        h, p = self._hole_dist, self._shaft_dist
+        return (h.low - p.high, h.high - p.low)
+
+    @property
+    def fit_kind(self) -> str:
+        """``"clearance"``, ``"transition"`` or ``"interference"`` by the signs of
+        :attr:`clearance_range_mm` (as ISO 286 names fits; a fixed ``value:`` is a
+        clearance).  Samples with a negative clearance have no play (the pin is pressed
+        in): an interference fit adds no error."""
+        from screwerr.maths.iso286 import fit_kind
+
+        return fit_kind(*self.clearance_range_mm)
+
+    @property
+    def fit_note(self) -> str | None:
+        """One sentence for ``validate``/``run`` on a transition or interference fit
+        (None for a clearance fit)."""
+        kind = self.fit_kind
+        if kind == "clearance":
+            return None
+        lo, hi = (x * 1000.0 for x in self.clearance_range_mm)
+        what = f"fit {self.fit}" if self.fit is not None else "hole/shaft"
+        band = f"clearance {lo:+.4g} to {hi:+.4g} um"
+        if kind == "interference":
+            return (f"{what} is an interference fit ({band}): the pin is pressed in, so "
+                    f"these joints have no play and this entry adds no error")
+        return (f"{what} is a transition fit ({band}): samples with a negative clearance "
+                f"(the pin pressed in) have no play")
 
     def _applies_to(self, joint: Joint) -> bool:
         return joint.type == "R"
@@ -934,6 +989,13 @@ class JointWaypoints(_Model):
         n = len(self.points)
         return n if self.steps is None else (n - 1) * self.steps + 1
 
+    @model_validator(mode="after")
+    def _not_too_many(self) -> "JointWaypoints":
+        if self.n_poses > MAX_POSES:
+            fail(f"{len(self.points)} waypoints with {self.steps:,} steps per segment make "
+                 f"{self.n_poses:,} poses; at most {MAX_POSES:,} allowed", "steps")
+        return self
+
 
 class JointLinear(_Model):
     """Constant joint velocities from ``start`` (mm / rad) at ``velocity`` (per s) for
@@ -947,6 +1009,14 @@ class JointLinear(_Model):
         json_schema_input_type=list[NumOrStr]), _AS_IS]
     duration: PositiveTime
     rate: Frequency
+
+    @model_validator(mode="after")
+    def _not_too_many(self) -> "JointLinear":
+        n = math.floor(self.duration * self.rate + 1e-9) + 1
+        if n > MAX_POSES:
+            fail(f"{self.duration:g} s at {self.rate:g} Hz make {n:,} poses; at most "
+                 f"{MAX_POSES:,} allowed", "rate")
+        return self
 
 
 class FileTrajectory(_Model):
@@ -1003,6 +1073,9 @@ Trajectory = Annotated[Union[JointWaypoints, JointLinear, FileTrajectory, Cartes
 
 
 # -- sweeps -----------------------------------------------------------------------------------
+MAX_SWEEP_POINTS = 10_000      # points of one sweep (each a full run)
+
+
 class SweepRange(_Model):
     """``{start, stop, num}`` (linspace, both ends) or ``{start, stop, step}`` (stop
     included when it falls on the grid); plain numbers, in the swept key's own terms."""
@@ -1018,7 +1091,20 @@ class SweepRange(_Model):
             fail("give exactly one of num or step")
         if self.step is not None and not self.step > 0:
             fail(f"step must be positive, got {self.step:g}", "step")
+        for key in ("start", "stop", "step"):
+            v = getattr(self, key)
+            if v is not None and not math.isfinite(v):
+                fail(f"expected a finite number, got {v}", key)
+        if self.count() > MAX_SWEEP_POINTS:
+            fail(f"this range has {self.count():,} values; a sweep takes at most "
+                 f"{MAX_SWEEP_POINTS:,} points", "num" if self.num is not None else "step")
         return self
+
+    def count(self) -> int:
+        """How many values :meth:`values` gives (without making them)."""
+        if self.num is not None:
+            return self.num
+        return max(int(math.floor((self.stop - self.start) / self.step + 1e-9)) + 1, 0)
 
     def values(self) -> list[float]:
         if self.num is not None:
@@ -1041,8 +1127,13 @@ class Sweep(_Model):
     def _shape(self) -> "Sweep":
         if not self.keys:
             fail("expected at least one swept key", "keys")
-        lengths = {k: len(v if isinstance(v, list) else v.values())
+        lengths = {k: len(v) if isinstance(v, list) else v.count()
                    for k, v in self.keys.items()}
+        total = (max(lengths.values(), default=0) if self.mode == "zip"
+                 else math.prod(lengths.values()))
+        if total > MAX_SWEEP_POINTS:
+            fail(f"the {self.mode} of these keys has {total:,} points; a sweep takes at most "
+                 f"{MAX_SWEEP_POINTS:,}", "keys")
         for k, n in lengths.items():
             if n == 0:
                 fail("expected at least one value", "keys", k)
@@ -1169,11 +1260,13 @@ def _cloud_samples(v: Any) -> int | str:
 
 
 class Cloud(_Model):
-    """How many samples go into ``cloud.parquet``: ``"all"`` or a number."""
+    """How many samples go into ``cloud.parquet``: ``"all"`` or a number; unset, the first
+    1000 samples and at most 1e6 rows (sample-poses)."""
 
-    samples: Annotated[Union[Literal["all"], int], PlainValidator(
+    samples: Optional[Annotated[Union[Literal["all"], int], PlainValidator(
         _plain(_cloud_samples),
-        json_schema_input_type=Union[Literal["all"], Annotated[int, Field(ge=0)]]), _AS_IS] = "all"
+        json_schema_input_type=Union[Literal["all"], Annotated[int, Field(ge=0)]]),
+        _AS_IS]] = None
 
 
 class Output(_Model):
@@ -1239,6 +1332,8 @@ def _tag(data: Any, key: str, supported: tuple[str, ...], unsupported: dict[str,
     if key not in data:
         raise Problem(f"missing key '{key}'; expected one of {', '.join(supported)}")
     tag = data[key]
+    if not isinstance(tag, str):
+        raise Problem(f"expected one of {', '.join(supported)}, got {describe(tag)}", key)
     if tag in supported:
         return
     if tag in unsupported:
@@ -1252,9 +1347,50 @@ def canonical_json(data: Any) -> str:
                       ensure_ascii=False, allow_nan=True)
 
 
-def config_hash(data: Any) -> str:
-    """sha256 hex of :func:`canonical_json`."""
-    return hashlib.sha256(canonical_json(data).encode("utf-8")).hexdigest()
+def config_hash(data: Any, files: Any = ()) -> str:
+    """sha256 hex of :func:`canonical_json` and of the bytes of the ``files`` the config
+    refers to (a trajectory file ...), in order: the canonical JSON, then the sha256
+    digest of each file.  A file's path is not hashed (the config data names it), so the
+    hash does not depend on where the checkout lies; without files it is the sha256 of
+    the canonical JSON alone."""
+    h = hashlib.sha256(canonical_json(data).encode("utf-8"))
+    for f in files:
+        h.update(_file_sha256(Path(f)))
+    return h.hexdigest()
+
+
+def _file_sha256(path: Path) -> bytes:
+    h = hashlib.sha256()
+    try:
+        with open(path, "rb") as fh:
+            for chunk in iter(lambda: fh.read(1 << 20), b""):
+                h.update(chunk)
+    except OSError as exc:
+        raise ScrewerrError(f"cannot read {path}: {exc.strerror or exc}") from None
+    return h.digest()
+
+
+def referenced_files(model: Any) -> list[Path]:
+    """The files a validated config refers to (every ``Path`` value in its models, in
+    field order, each once): what :func:`config_hash` covers besides the config data."""
+    out: list[Path] = []
+
+    def walk(x: Any) -> None:
+        if isinstance(x, Path):
+            if x not in out:
+                out.append(x)
+        elif isinstance(x, BaseModel):
+            for name in type(x).model_fields:
+                walk(getattr(x, name, None))
+        elif isinstance(x, dict):
+            for v in x.values():
+                walk(v)
+        elif isinstance(x, (list, tuple)):
+            for v in x:
+                walk(v)
+
+    walk(model)
+    return out
 
 
 def _jsonable(x: Any) -> Any:
@@ -1271,7 +1407,8 @@ class Config(_Model):
     """A whole config file, resolved (see the module docstring).
 
     Attributes that are not config keys: ``source_path`` (the file, absolute; None when
-    built from a mapping), ``config_hash`` (sha256 of the canonical JSON of ``raw``),
+    built from a mapping), ``config_hash`` (sha256 of the canonical JSON of ``raw`` and of
+    the files it refers to, see :func:`config_hash`),
     ``raw`` (the data as read, after ``--set`` overrides).
     """
 
@@ -1326,7 +1463,7 @@ class Config(_Model):
             CONTEXT.reset(token)
         if isinstance(data, dict):
             cfg._raw = copy.deepcopy(data)
-            cfg._config_hash = config_hash(data)
+            cfg._config_hash = config_hash(data, referenced_files(cfg))
         if source is not None:
             cfg._source_path = source.absolute()
         if cfg.name is None:
@@ -1375,6 +1512,8 @@ class Config(_Model):
         if v is None:
             return []
         mech = info.data.get("mechanism")
+        if mech is None and isinstance(v, list):
+            return v        # the mechanism failed: its errors alone, no follow-on errors
         if not isinstance(v, list):
             fail(f"expected a list of tolerance entries (- {{source: ...}}), got "
                  f"{describe(v)}")
@@ -1401,6 +1540,8 @@ class Config(_Model):
     @field_validator("trajectory", mode="before")
     @classmethod
     def _trajectory_kind(cls, v: Any, info: ValidationInfo) -> Any:
+        if info.data.get("mechanism") is None and isinstance(v, (dict, BaseModel)):
+            return v        # the mechanism failed: its errors alone, no follow-on errors
         if is_parallel(info.data.get("mechanism")):
             if not isinstance(v, (dict, BaseModel)):
                 fail(f"expected a mapping with kind: (one of "

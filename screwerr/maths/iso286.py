@@ -56,6 +56,8 @@ __all__ = [
     "shaft_deviations_um",
     "make_fit",
     "parse_fit",
+    "fit_kind",
+    "FIT_KINDS",
 ]
 
 MAX_NOMINAL_MM = 500.0
@@ -529,14 +531,16 @@ class Fit:
     @property
     def kind(self) -> str:
         """``"clearance"`` (min >= 0), ``"interference"`` (max <= 0) or ``"transition"``."""
-        if self.clearance_min_um >= 0.0:
-            return "clearance"
-        if self.clearance_max_um <= 0.0:
-            return "interference"
-        return "transition"
+        return fit_kind(self.clearance_min_um, self.clearance_max_um)
+
+    @property
+    def fit_kind(self) -> str:
+        """The same as :attr:`kind` (the name ``screwerr fit --json`` gives it)."""
+        return self.kind
 
     def to_json_dict(self) -> dict:
-        """Plain-JSON form: nominal, hole and shaft with deviations, clearances and kind."""
+        """Plain-JSON form: nominal, hole and shaft with deviations, clearances and kind
+        (``kind`` and ``fit_kind`` alike: clearance, transition or interference)."""
         return {
             "nominal_mm": self.nominal_mm,
             "hole": {"designation": self.hole, "EI_um": self.hole_EI_um,
@@ -546,7 +550,23 @@ class Fit:
             "clearance_min_um": self.clearance_min_um,
             "clearance_max_um": self.clearance_max_um,
             "kind": self.kind,
+            "fit_kind": self.kind,
         }
+
+
+FIT_KINDS = ("clearance", "transition", "interference")
+
+
+def fit_kind(clearance_min: float, clearance_max: float) -> str:
+    """The kind of a fit by the signs of its smallest and largest (diametral) clearance:
+    ``"clearance"`` (the smallest is >= 0: always play), ``"interference"`` (the largest is
+    <= 0: the pin is always pressed in) or ``"transition"`` (either, by the actual sizes).
+    Any unit, as long as both are in the same one."""
+    if clearance_min >= 0.0:
+        return "clearance"
+    if clearance_max <= 0.0:
+        return "interference"
+    return "transition"
 
 
 def _make_fit(nominal_mm: object, hole: object, shaft: object, js_round_even: bool) -> Fit:

@@ -20,8 +20,9 @@ from typing import Any
 from screwerr.errors import UnitError
 
 __all__ = [
-    "KINDS", "LENGTH_UNITS", "ANGLE_UNITS", "TIME_UNITS", "UNITS",
-    "unit_names", "to_library", "from_library", "parse_quantity", "parse_band",
+    "KINDS", "LENGTH_UNITS", "ANGLE_UNITS", "TIME_UNITS", "UNITS", "UNIT_SPELLINGS",
+    "LIMITS", "unit_names", "canonical_unit", "check_magnitude", "to_library",
+    "from_library", "parse_quantity", "parse_band",
 ]
 
 KINDS = ("length", "angle", "time")
@@ -46,15 +47,42 @@ UNITS: dict[str, dict[str, tuple[float, float]]] = {
     "length": LENGTH_UNITS, "angle": ANGLE_UNITS, "time": TIME_UNITS,
 }
 
-# spellings accepted besides the canonical names
-_ALIASES = {
-    "µm": "um", "μm": "um", "micron": "um", "microns": "um",
+# Every spelling accepted for a unit -> its canonical name: the one table for value
+# strings ("12 µm", "12 micron") and the ``units:`` section (``length: micron``), so the
+# two take the same words.  None: refused as ambiguous.  Lookups try the text as written,
+# then in lower case ("12 MM", "Deg").
+_ALIASES: dict[str, str | None] = {
+    "µm": "um", "μm": "um", "micron": "um", "microns": "um", "micrometre": "um",
+    "micrometres": "um", "micrometer": "um", "micrometers": "um",
+    "millimetre": "mm", "millimetres": "mm", "millimeter": "mm", "millimeters": "mm",
+    "centimetre": "cm", "centimetres": "cm", "centimeter": "cm", "centimeters": "cm",
+    "metre": "m", "metres": "m", "meter": "m", "meters": "m",
     "inch": "in", "inches": "in", '"': "in",
     "°": "deg", "degree": "deg", "degrees": "deg", "radian": "rad", "radians": "rad",
-    "µrad": "urad", "μrad": "urad", "'": None,  # ambiguous (arcmin or feet): refused
+    "milliradian": "mrad", "milliradians": "mrad", "microradian": "urad",
+    "microradians": "urad", "µrad": "urad", "μrad": "urad",
+    "arcminute": "arcmin", "arcminutes": "arcmin", "arcsecond": "arcsec",
+    "arcseconds": "arcsec", "'": None,  # ambiguous (arcmin or feet): refused
     "sec": "s", "second": "s", "seconds": "s", "msec": "ms", "µs": "us", "μs": "us",
 }
+UNIT_SPELLINGS: dict[str, dict[str, str]] = {
+    kind: {**{u: u for u in table},
+           **{a: u for a, u in _ALIASES.items() if u is not None and u in table}}
+    for kind, table in {"length": LENGTH_UNITS, "angle": ANGLE_UNITS,
+                        "time": TIME_UNITS}.items()
+}
+"""Per quantity kind: every accepted spelling -> the canonical unit name."""
+
+# The largest magnitude accepted per kind, in library units (mm, rad, s; the same per
+# second for rates): anything beyond is a typo or hostile input, and would overflow the
+# squares of the kinematics into inf and nan.
+LIMITS: dict[str, float] = {"length": 1e6, "angle": 1e6 * _PI / 180.0, "time": 1e9}
+_LIMIT_TEXT = {"length": "1e6 mm (1 km)", "angle": "1e6 deg", "time": "1e9 s"}
+_LIMIT_TEXT_RATE = {"length": "1e6 mm/s", "angle": "1e6 deg/s", "time": "1e9 s/s"}
+
 _UNIT_KIND = {u: k for k, table in UNITS.items() for u in table}
+_SPELLING_EXAMPLES = {"length": ("µm", "micron", "inch"), "angle": ("°", "degrees"),
+                      "time": ("sec", "msec")}
 _EXAMPLE = {"length": "0.05 mm", "angle": "0.1 deg", "time": "0.1 s"}
 _EXAMPLE_RATE = {"length": "5 mm/s", "angle": "10 deg/s", "time": "1 s/s"}
 _ARTICLE = {"length": "a length", "angle": "an angle", "time": "a time"}
@@ -68,6 +96,23 @@ _QUANTITY_RE = re.compile(rf"^\s*({_NUMBER})\s*(.*?)\s*$")
 def unit_names(kind: str) -> list[str]:
     """The canonical unit names of a quantity kind (``"length"`` -> mm, um, m, cm, in)."""
     return list(_table(kind))
+
+
+def canonical_unit(unit: Any, kind: str) -> str:
+    """The canonical name of a spelling of a unit of ``kind`` (``"micron"`` -> ``"um"``,
+    ``"°"`` -> ``"deg"``), as :data:`UNIT_SPELLINGS` has it; raises :class:`UnitError`."""
+    return _canonical_unit(unit, kind)
+
+
+def check_magnitude(value: float, kind: str, *, rate: bool = False) -> str | None:
+    """``None`` if ``value`` (library units) is finite and within :data:`LIMITS`, else what
+    is wrong with it (``"not a finite number"``, ``"beyond ±1e6 mm (1 km), ..."``)."""
+    if not math.isfinite(value):
+        return "not a finite number"
+    if abs(value) > LIMITS[kind]:
+        limit = (_LIMIT_TEXT_RATE if rate else _LIMIT_TEXT)[kind]
+        return f"beyond ±{limit}, the largest {'rate' if rate else kind} accepted"
+    return None
 
 
 def to_library(value: float, unit: str, kind: str) -> float:
@@ -168,6 +213,9 @@ def _parse(value: Any, kind: str, default: str, rate: bool) -> float:
     out = number * mul / div
     if per is not None:
         out = out / _PER[per]
+    problem = check_magnitude(out, kind, rate=rate)
+    if problem:
+        raise _Bad(problem)
     return out
 
 
@@ -228,12 +276,34 @@ def _table(kind: str) -> dict[str, tuple[float, float]]:
         raise ValueError(f"unknown quantity kind {kind!r}; expected one of {KINDS}") from None
 
 
-def _canonical_unit(unit: str, kind: str) -> str:
+def _spelling(unit_text: Any) -> str | None:
+    """The canonical unit of any kind that ``unit_text`` spells (None: not a unit; raises
+    _Bad for an ambiguous spelling)."""
+    if not isinstance(unit_text, str):
+        return None
+    for t in (unit_text, unit_text.strip(), unit_text.strip().lower()):
+        if t in _ALIASES:
+            u = _ALIASES[t]
+            if u is None:
+                raise _Bad(f"unit '{unit_text}' is ambiguous", True)
+            return u
+        if t in _UNIT_KIND:
+            return t
+    return None
+
+
+def _canonical_unit(unit: Any, kind: str) -> str:
     table = _table(kind)
-    u = _ALIASES.get(unit, unit)
+    try:
+        u = _spelling(unit)
+    except _Bad:
+        u = None
     if u not in table:
-        raise UnitError(f"unknown {kind} unit '{unit}'; expected one of "
-                        f"{', '.join(table)}")
+        shown = f"'{unit}'" if isinstance(unit, str) else describe(unit)
+        found = f" ({_ARTICLE[_UNIT_KIND[u]]} unit)" if u in _UNIT_KIND else ""
+        raise UnitError(f"unknown {kind} unit {shown}{found}; expected one of "
+                        f"{', '.join(table)} (or a spelling like "
+                        f"{', '.join(_SPELLING_EXAMPLES[kind])})")
     return u
 
 
@@ -267,14 +337,9 @@ def _looks_like_band(text: str) -> bool:
 
 
 def _lookup(unit_text: str, kind: str) -> str:
-    u = _ALIASES.get(unit_text, unit_text)
+    u = _spelling(unit_text)
     if u is None:
-        raise _Bad(f"unit '{unit_text}' is ambiguous", True)
-    if u not in _UNIT_KIND:
-        low = unit_text.lower()
-        u = _ALIASES.get(low, low)
-        if u not in _UNIT_KIND:
-            raise _Bad(f"unknown unit '{unit_text}'", True)
+        raise _Bad(f"unknown unit '{unit_text}'", True)
     found = _UNIT_KIND[u]
     if found != kind:
         raise _Bad(_ARTICLE[found], True)

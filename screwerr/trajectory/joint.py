@@ -19,8 +19,9 @@ from pathlib import Path
 
 import numpy as np
 
-from screwerr.errors import ConfigError, InputError
-from screwerr.maths.units import parse_quantity
+from screwerr.errors import ConfigError, InputError, UnitError
+from screwerr.maths.units import LIMITS, check_magnitude, parse_quantity, to_library
+from screwerr.trajectory.platform import MAX_POSES, _cell, check_file_size
 
 
 @dataclass(frozen=True)
@@ -71,9 +72,11 @@ def _read_file(path: Path, traj, joint_names, joint_types, units, config_file):
     where = f"trajectory file {path}"
     try:
         if path.suffix.lower() in (".parquet", ".pq"):
+            check_file_size(path, where, f" (from {config_file}, key 'trajectory.path')")
             df = pd.read_parquet(path)
         elif path.suffix.lower() in (".csv", ".txt"):
-            df = pd.read_csv(path)
+            check_file_size(path, where, f" (from {config_file}, key 'trajectory.path')")
+            df = pd.read_csv(path, nrows=MAX_POSES + 1)
         else:
             raise InputError(f"{where}: expected a .csv or .parquet file "
                              f"(from {config_file}, key 'trajectory.path')")
@@ -98,34 +101,69 @@ def _read_file(path: Path, traj, joint_names, joint_types, units, config_file):
                          f"{', '.join(map(str, df.columns))}")
     if len(df) == 0:
         raise InputError(f"{where}: has no rows; expected one row per pose")
+    if len(df) > MAX_POSES:
+        raise InputError(f"{where}: has {len(df):,} rows; at most {MAX_POSES:,} poses allowed")
+    csv = path.suffix.lower() in (".csv", ".txt")
     q = np.empty((len(df), len(columns)))
     for j, (c, jt) in enumerate(zip(columns, joint_types)):
         kind = "angle" if jt == "R" else "length"
         default = units.angle if jt == "R" else units.length
-        col = df[c]
-        try:
-            vals = np.asarray(col, dtype=np.float64)
-        except (TypeError, ValueError):
-            try:
-                vals = np.array([parse_quantity(v, kind, default) for v in col])
-            except Exception:
-                raise InputError(f"{where}: column '{c}' is not numeric; expected "
-                                 f"{kind}s in {default}") from None
-        else:
-            vals = vals * parse_quantity(1.0, kind, default)
-        bad = ~np.isfinite(vals)
-        if bad.any():
-            row = int(np.argmax(bad))
-            raise InputError(f"{where}: column '{c}' row {row + 1} (data row, after the "
-                             f"header) is {col.iloc[row]!r}; expected a finite number")
-        q[:, j] = vals
+        q[:, j] = _joint_column(df[c], c, kind, default, where, csv)
     tcol = traj.time_column or ("t_s" if "t_s" in df.columns else None)
     if tcol is not None:
         if tcol not in df.columns:
             raise InputError(f"{where}: has no time column '{tcol}'")
-        t = np.asarray(df[tcol], dtype=np.float64)
-        if not np.all(np.isfinite(t)):
-            raise InputError(f"{where}: time column '{tcol}' holds a non-finite value")
+        t = _time_column(df[tcol], tcol, where, csv)
     else:
         t = np.arange(len(df)) * float(getattr(traj, "dt", 1.0) or 1.0)
     return q, t
+
+
+def _row(i: int, csv: bool) -> str:
+    return f"row {i + 1}" + (f" (line {i + 2} of the file)" if csv else "")
+
+
+def _joint_column(col, name: str, kind: str, default: str, where: str,
+                  csv: bool) -> np.ndarray:
+    """A joint value column in library units: numbers in the default unit, or text with
+    its own unit ("10 deg"); InputError naming the column, row and what was expected."""
+    import pandas as pd
+
+    if col.dtype == bool:
+        raise InputError(f"{where}: column '{name}' {_row(0, csv)} is {_cell(col.iloc[0])}; "
+                         f"expected {'an angle' if kind == 'angle' else 'a length'} in "
+                         f"{default}")
+    if pd.api.types.is_numeric_dtype(col):
+        vals = np.asarray(col, dtype=np.float64) * to_library(1.0, default, kind)
+        bad = ~np.isfinite(vals) | (np.abs(np.nan_to_num(vals)) > LIMITS[kind])
+        if bad.any():
+            i = int(np.argmax(bad))
+            raise InputError(f"{where}: column '{name}' {_row(i, csv)} is {_cell(col.iloc[i])}; "
+                             f"expected a finite number "
+                             f"({'an angle' if kind == 'angle' else 'a length'} in "
+                             f"{default}; {check_magnitude(float(vals[i]), kind)})")
+        return vals
+    out = np.empty(len(col))
+    for i, v in enumerate(col):
+        try:
+            out[i] = parse_quantity(v.strip() if isinstance(v, str) else v, kind, default)
+        except UnitError as exc:
+            raise InputError(f"{where}: column '{name}' {_row(i, csv)}: {exc}") from None
+    return out
+
+
+def _time_column(col, name: str, where: str, csv: bool) -> np.ndarray:
+    """The time column in s: finite numbers (InputError naming the first bad row)."""
+    import pandas as pd
+
+    if col.dtype == bool:
+        vals = np.full(len(col), np.nan)
+    else:
+        vals = np.asarray(pd.to_numeric(col, errors="coerce"), dtype=np.float64)
+    bad = ~np.isfinite(vals) | (np.abs(np.nan_to_num(vals)) > LIMITS["time"])
+    if bad.any():
+        i = int(np.argmax(bad))
+        raise InputError(f"{where}: time column '{name}' {_row(i, csv)} is "
+                         f"{_cell(col.iloc[i])}; expected a finite number of seconds (at most "
+                         f"{LIMITS['time']:g} s)")
+    return vals

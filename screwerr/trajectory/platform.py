@@ -27,13 +27,15 @@ import numpy as np
 
 from screwerr.maths import lie
 from screwerr.errors import ConfigError, InputError
-from screwerr.maths.units import ANGLE_UNITS, LENGTH_UNITS, to_library
+from screwerr.maths.units import (LENGTH_UNITS, LIMITS, UNIT_SPELLINGS,
+                                  check_magnitude, to_library)
 
 __all__ = ["PlatformTrajectory", "Arc", "arc_geometry", "arc_points", "circle_points",
            "grid_positions", "path_poses", "from_config", "read_pose_file",
-           "POSE_COLUMNS", "MAX_POSES"]
+           "POSE_COLUMNS", "MAX_POSES", "MAX_FILE_BYTES", "check_file_size"]
 
 MAX_POSES = 1_000_000
+MAX_FILE_BYTES = 256 * 1024 * 1024     # a trajectory file: 1e6 poses take about 80 MB of CSV
 POSE_COLUMNS = ("x", "y", "z", "roll", "pitch", "yaw")
 _KIND = {"x": "length", "y": "length", "z": "length",
          "roll": "angle", "pitch": "angle", "yaw": "angle"}
@@ -251,11 +253,12 @@ def _column_map(columns: Any, config_file: str | None) -> dict[str, str]:
 
 
 def _suffix_unit(name: str, q: str | None, kind: str) -> str | None:
-    """The unit of a column named ``<q>_<unit>`` (any prefix when ``q`` is None)."""
-    table = LENGTH_UNITS if kind == "length" else ANGLE_UNITS
+    """The unit of a column named ``<q>_<unit>`` (any prefix when ``q`` is None); the unit
+    in any spelling a value string takes (``x_um``, ``x_micron``; ``roll_degrees``)."""
     low = name.lower()
-    for unit in table:
-        if low.endswith("_" + unit) and (q is None or low == f"{q}_{unit}"):
+    for spelling, unit in UNIT_SPELLINGS[kind].items():
+        if spelling.isalpha() and low.endswith("_" + spelling.lower()) and (
+                q is None or low == f"{q}_{spelling.lower()}"):
             return unit
     return None
 
@@ -271,9 +274,10 @@ def _read_table(path: Path, where: str, config_file: str | None):
         if path.stat().st_size == 0:
             raise InputError(f"{where}: is empty; expected a header row with x, y, z "
                              f"(optionally roll, pitch, yaw, t_s) and one row per pose{ref}")
+        check_file_size(path, where, ref)
         if suffix in (".parquet", ".pq"):
             return pd.read_parquet(path)
-        return pd.read_csv(path)
+        return pd.read_csv(path, nrows=MAX_POSES + 1)
     except InputError:
         raise
     except FileNotFoundError:
@@ -284,6 +288,20 @@ def _read_table(path: Path, where: str, config_file: str | None):
     except Exception as exc:  # unreadable: say so, no traceback
         raise InputError(f"{where}: cannot be read ({type(exc).__name__}: {exc}); expected "
                          f"CSV with a header row or Parquet{ref}") from None
+
+
+def check_file_size(path: Path, where: str, ref: str = "") -> None:
+    """InputError for a trajectory file that is not a regular file or beyond
+    :data:`MAX_FILE_BYTES` (refused before it is read)."""
+    import os
+    import stat
+
+    st = os.stat(path)
+    if not stat.S_ISREG(st.st_mode):
+        raise InputError(f"{where}: not a regular file; expected a CSV or Parquet file{ref}")
+    if st.st_size > MAX_FILE_BYTES:
+        raise InputError(f"{where}: is {st.st_size:,} bytes; a trajectory file may have at "
+                         f"most {MAX_FILE_BYTES // 2**20} MiB ({MAX_POSES:,} poses){ref}")
 
 
 def _numbers(df, name: str, where: str, what: str, csv: bool) -> np.ndarray:
@@ -299,9 +317,26 @@ def _numbers(df, name: str, where: str, what: str, csv: bool) -> np.ndarray:
     if bad.any():
         i = int(np.argmax(bad))
         row = f"row {i + 1}" + (f" (line {i + 2} of the file)" if csv else "")
-        raise InputError(f"{where}: column '{name}' {row} is {col.iloc[i]!r}; expected a "
+        raise InputError(f"{where}: column '{name}' {row} is {_cell(col.iloc[i])}; expected a "
                          f"finite number ({what})")
     return vals
+
+
+def _cell(v: Any) -> str:
+    """A file's cell as a message shows it: ``'abc'``, ``1e+200``, ``nan``."""
+    return repr(v.item() if isinstance(v, np.generic) else v)
+
+
+def _check_magnitudes(vals: np.ndarray, df, name: str, where: str, what: str, csv: bool,
+                      kind: str) -> None:
+    """InputError naming the first row beyond the largest magnitude accepted (library
+    units, :data:`~screwerr.maths.units.LIMITS`)."""
+    bad = np.abs(vals) > LIMITS[kind]
+    if bad.any():
+        i = int(np.argmax(bad))
+        row = f"row {i + 1}" + (f" (line {i + 2} of the file)" if csv else "")
+        raise InputError(f"{where}: column '{name}' {row} is {_cell(df[name].iloc[i])}; expected "
+                         f"{what} ({check_magnitude(float(vals[i]), kind)})")
 
 
 def read_pose_file(path, columns=None, time_column: str | None = None, dt: float = 1.0,
@@ -358,12 +393,14 @@ def read_pose_file(path, columns=None, time_column: str | None = None, dt: float
             name, unit = chosen[q]
             what = f"{'a length' if _KIND[q] == 'length' else 'an angle'} in {unit}"
             vals[:, j] = to_library(_numbers(df, name, where, what, csv), unit, _KIND[q])
+            _check_magnitudes(vals[:, j], df, name, where, what, csv, _KIND[q])
     poses = lie.xyz_rpy_transform(vals[:, :3], vals[:, 3:])
     tcol = time_column or ("t_s" if "t_s" in df.columns else None)
     if tcol is not None:
         if tcol not in df.columns:
             raise InputError(f"{where}: missing time column '{tcol}'; found {found}")
         t = _numbers(df, tcol, where, "a time in s", csv)
+        _check_magnitudes(t, df, tcol, where, "a time in s", csv, "time")
     else:
         t = _times(n, dt or 1.0)
     return poses, t

@@ -39,6 +39,12 @@ def _eccentricity(x, out):  # pragma: no cover
 
 
 class ClearanceSource(Source):
+    #: ``"clearance"``, ``"transition"`` or ``"interference"`` (ISO 286's names, by the
+    #: signs of the smallest and largest clearance); ``fit_note``: a sentence saying what
+    #: a transition or interference fit does here (None for a clearance fit)
+    fit_kind: str = "clearance"
+    fit_note: str | None = None
+
     def screw_coords(self, x: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
         if out is None:
             out = np.empty((x.shape[0], 2 * (x.shape[1] // 3)))
@@ -68,6 +74,8 @@ class ClearanceSource(Source):
 
 def make(entry, index, chain, label) -> Source:
     src = ClearanceSource("clearance", index, label)
+    src.fit_kind = getattr(entry, "fit_kind", "clearance")
+    src.fit_note = getattr(entry, "fit_note", None)
     for jname in entry.joint_list:
         k = chain.joint_index(jname)
         src.params += [Param(f"clearance.{jname}.hole_mm", entry.hole_dist, jname),
