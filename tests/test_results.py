@@ -47,8 +47,8 @@ def listing(d: Path) -> list[str]:
 def test_units_from_column_suffixes():
     assert units_from_columns(["pose", "t_s", "dx_mm", "drot_rad_p99", "a_um", "dpos_mm_std",
                                "ppm", "sample", "dh.j2.a_mm"]) == {
-        "pose": "1", "t_s": "s", "dx_mm": "mm", "drot_rad_p99": "1", "a_um": "um",
-        "dpos_mm_std": "1", "ppm": "1", "sample": "1", "dh.j2.a_mm": "mm"}
+        "pose": "1", "t_s": "s", "dx_mm": "mm", "drot_rad_p99": "rad", "a_um": "um",
+        "dpos_mm_std": "mm", "ppm": "1e-6", "sample": "1", "dh.j2.a_mm": "mm"}
 
 
 def test_parquet_round_trip_with_metadata(tmp_path):
@@ -75,7 +75,7 @@ def test_parquet_accepts_tables_and_dicts(tmp_path):
     for name in ("a.parquet", "b.parquet"):
         t = pq.read_table(tmp_path / name)
         np.testing.assert_array_equal(t["dx_mm"].to_numpy(), d["dx_mm"])
-    assert read_metadata(tmp_path / "b.parquet")["units"] == {"dx_mm": "mm"}
+    assert read_metadata(tmp_path / "b.parquet")["units"] == {"pose": "1", "dx_mm": "mm"}
     with pytest.raises(ValueError, match="not in the table"):
         write_parquet(tmp_path / "c.parquet", d, units={"dy_mm": "mm"}, config_hash="h")
     assert not (tmp_path / "c.parquet").exists()

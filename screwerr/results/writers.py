@@ -8,7 +8,8 @@ killed process.
 
 Parquet files carry, in the schema metadata under the key ``b"screwerr"``, the JSON
 object ``{"version": screwerr.__version__, "config_hash": ..., "units": {column: unit},
-**extra_meta}``; each field also carries its unit as field metadata ``b"unit"``.
+**extra_meta}`` with the unit of every column (:func:`unit_of_column`); each field also
+carries its unit as field metadata ``b"unit"``.
 """
 
 from __future__ import annotations
@@ -35,25 +36,159 @@ from screwerr.errors import InputError
 META_KEY = b"screwerr"
 ROW_GROUP_ROWS = 1 << 17          # 131072 rows, ~11 MB for the error cloud's 11 columns
 
-_UNIT_SUFFIXES = (("_mm", "mm"), ("_rad", "rad"), ("_um", "um"), ("_s", "s"))
 _TEMP_RE = re.compile(r"^\..+\.[0-9a-f]{12}\.tmp$")
 
 PathLike = str | os.PathLike
 
 
 # -- units --------------------------------------------------------------------------------
+# A column name announces its unit: ``<quantity>_<unit>[_<modifier>...]``.  The quantity is
+# free text (joint names, dotted parameter paths, ``dx_el`` ...); the unit is one token of
+# _UNIT_TOKENS or ``<token>_per_<token>``; the modifiers are statistics and products of the
+# quantity that keep its unit (``_p99``, ``_wc_max``, ``_lin`` ...), square it (``_ms``
+# mean square, ``_var``) or make it dimensionless (``_cpk``, ``_share``, ``_ppm`` ...).
+_UNIT_TOKENS = {
+    "mm": "mm", "um": "um", "m": "m", "rad": "rad", "mrad": "mrad", "urad": "urad",
+    "deg": "deg", "s": "s", "s2": "s^2", "Hz": "Hz", "N": "N", "Nmm": "N*mm", "Nm": "N*m",
+    "kg": "kg", "kgmm2": "kg*mm^2", "mm2": "mm^2", "mm4": "mm^4", "GPa": "GPa",
+    "MPa": "MPa",
+}
+_SAME_MODIFIERS = (r"mean|std|rms|min|max|median|range|p\d{1,3}|ci_low|ci_high|wc|upper|"
+                   r"lower|exact|lin|el|geo|total|abs|nominal")
+_SQUARE_MODIFIERS = "ms|var"
+_DIMLESS_MODIFIERS = {"cpk": "1", "share": "1", "out_of_spec": "1", "count": "1", "n": "1",
+                      "passed": "1", "converged": "1", "ppm": "1e-6"}
+_MODIFIERS_RE = re.compile(
+    rf"(?P<mods>(?:_(?:{_SAME_MODIFIERS}|{_SQUARE_MODIFIERS}))*)"
+    rf"(?:_(?P<dimless>{'|'.join(sorted(_DIMLESS_MODIFIERS, key=len, reverse=True))}))?")
+_SQUARE_RE = re.compile(rf"_(?:{_SQUARE_MODIFIERS})(?=_|$)")
+# whole names: counts, flags, indices, fractions and text labels (unit "1"), ppm
+DIMENSIONLESS_COLUMNS = {
+    "pose": "1", "sample": "1", "point": "1", "count": "1", "n": "1", "n_out": "1",
+    "not_converged": "1", "converged": "1", "units": "1", "motions": "1", "share": "1",
+    "cpk": "1", "out_of_spec": "1", "ci_low": "1", "ci_high": "1", "checks_passed": "1",
+    "exit_code": "1", "ppm": "1e-6",
+    # text labels
+    "source": "1", "parameter": "1", "output": "1", "column": "1", "dir": "1",
+    "check": "1", "reason": "1", "status": "1", "error": "1",
+}
+_CHECK_PASSED_RE = re.compile(r"check\d+_passed")
+# the compliance matrix C_ij of stiffness.parquet: rows dx dy dz rx ry rz, columns
+# fx fy fz mx my mz
+_COMPLIANCE_RE = re.compile(r"C_(?P<i>[1-6])(?P<j>[1-6])(?P<rest>(?:_.*)?)")
+# sampled parameters without a unit suffix (samples.parquet): a ball-clearance direction's
+# z (the cosine of its polar angle) and the radius fraction s (contact: false)
+_DIMENSIONLESS_PARAMS = ("z", "s")
+
+
+def _per(a: str, b: str) -> str:
+    return f"{a}/({b})" if "*" in b or "/" in b else f"{a}/{b}"
+
+
+def _squared(unit: str) -> str:
+    if unit == "1":
+        return "1"
+    return f"{unit}^2" if re.fullmatch(r"[A-Za-z]+", unit) else f"({unit})^2"
+
+
+def _apply_modifiers(unit: str, rest: str) -> str | None:
+    """The unit of ``<quantity>_<unit><rest>``, or None when ``rest`` is not modifiers."""
+    m = _MODIFIERS_RE.fullmatch(rest)
+    if m is None:
+        return None
+    if m.group("dimless"):
+        return _DIMLESS_MODIFIERS[m.group("dimless")]
+    n_square = len(_SQUARE_RE.findall(m.group("mods")))
+    if n_square > 1:
+        return None
+    return _squared(unit) if n_square else unit
+
+
 def unit_of_column(name: str) -> str:
-    """The unit a column name's suffix announces: ``_mm`` mm, ``_rad`` rad, ``_um`` um,
-    ``_s`` s, anything else ``"1"`` (dimensionless or a count)."""
-    for suffix, unit in _UNIT_SUFFIXES:
-        if name.endswith(suffix):
+    """The unit a column name announces; raises ``ValueError`` for a name that announces
+    none (give those columns an explicit unit: ``units_from_columns(..., overrides=)``).
+
+    ``<quantity>_<unit>[_<modifier>...]``: the unit token is the last one of the name that
+    only modifiers follow, ``mm``, ``um``, ``m``, ``rad``, ``deg``, ``s``, ``N``, ``Nmm``
+    (N*mm), ``Nm``, ``kg``, ``kgmm2``, ... or ``<a>_per_<b>`` of two of them
+    (``N_per_mm`` N/mm, ``Nmm_per_rad`` N*mm/rad, ``mm_per_N``, ``rad_per_Nmm``
+    rad/(N*mm)); modifiers keep the unit (``_mean _std _min _max _p50 _p95 _p99 _ci_low
+    _ci_high _wc _wc_min _wc_max _wc_upper _wc_exact _lin _el ...``, in any combination:
+    ``dpos_mm_lin_p99``, ``dpos_mm_p99_ci_low`` mm), square it (``_ms``, ``_var``) or make
+    it dimensionless (``_cpk``, ``_share``, ``_ppm`` 1e-6 ...).  The quantity is free text:
+    ``dx_el_mm``, ``wrist_1_rad``, ``dh.j2.a_mm``, ``tau_j1_Nmm``.  Counts, flags, indices,
+    fractions and text labels (``pose``, ``sample``, ``count``, ``share``, ``cpk``,
+    ``out_of_spec``, ``converged``, ``source``, ...) are ``"1"``, ``ppm`` is ``"1e-6"``;
+    ``C_ij`` is the compliance matrix (mm/N, mm/(N*mm), rad/N, rad/(N*mm)); the
+    ball-clearance direction parameters ``<source>.<ball>.z`` and ``.s`` are ``"1"``.
+    """
+    if not isinstance(name, str) or not name:
+        raise ValueError(f"cannot tell the unit of column {name!r}: not a column name")
+    if name in DIMENSIONLESS_COLUMNS:
+        return DIMENSIONLESS_COLUMNS[name]
+    if _CHECK_PASSED_RE.fullmatch(name):
+        return "1"
+    if "." in name and name.rsplit(".", 1)[1] in _DIMENSIONLESS_PARAMS:
+        return "1"
+    m = _COMPLIANCE_RE.fullmatch(name)
+    if m is not None:
+        row = "mm" if int(m.group("i")) <= 3 else "rad"
+        col = "N" if int(m.group("j")) <= 3 else "N*mm"
+        unit = _apply_modifiers(_per(row, col), m.group("rest"))
+        if unit is not None:
             return unit
-    return "1"
+    tokens = name.split("_")
+    # the rightmost unit token that only modifiers follow; a compound a_per_b before a
+    # plain token (kx_N_per_mm is N/mm, not mm)
+    for end in range(len(tokens), 1, -1):
+        rest = "".join("_" + t for t in tokens[end:])
+        candidates = []
+        if end >= 4 and tokens[end - 2] == "per":
+            a, b = tokens[end - 3], tokens[end - 1]
+            if a in _UNIT_TOKENS and b in _UNIT_TOKENS:
+                candidates.append(_per(_UNIT_TOKENS[a], _UNIT_TOKENS[b]))
+        if tokens[end - 1] in _UNIT_TOKENS and not (end >= 3 and tokens[end - 2] == "per"):
+            candidates.append(_UNIT_TOKENS[tokens[end - 1]])
+        for base in candidates:
+            unit = _apply_modifiers(base, rest)
+            if unit is not None:
+                return unit
+    raise ValueError(
+        f"cannot tell the unit of column {name!r} from its name: expected "
+        f"<quantity>_<unit>[_<statistic>...] with a unit token ({', '.join(_UNIT_TOKENS)} "
+        f"or <a>_per_<b>), or a dimensionless column ({', '.join(DIMENSIONLESS_COLUMNS)}); "
+        f"give its unit explicitly (units_from_columns(..., overrides={{{name!r}: ...}}))")
 
 
-def units_from_columns(columns: Iterable[Any]) -> dict[str, str]:
-    """``{column: unit}`` from the column names' suffixes (see :func:`unit_of_column`)."""
-    return {str(c): unit_of_column(str(c)) for c in columns}
+def units_from_columns(columns: Iterable[Any],
+                       overrides: Mapping[str, str] | None = None) -> dict[str, str]:
+    """``{column: unit}`` for every column, from the names (see :func:`unit_of_column`).
+
+    ``overrides`` ``{column: unit}`` gives the unit of a column whose name announces none
+    (capability's ``limit``, in the unit of the row's ``output``); it must name columns
+    of ``columns`` and may not contradict a unit a name announces.  Raises
+    ``ValueError`` naming the column otherwise.
+    """
+    names = [str(c) for c in columns]
+    given = {str(k): str(v) for k, v in (overrides or {}).items()}
+    unknown = [c for c in given if c not in names]
+    if unknown:
+        raise ValueError(f"units name columns that are not in the table: {unknown}; "
+                         f"columns are {names}")
+    out = {}
+    for c in names:
+        if c in given:
+            try:
+                announced = unit_of_column(c)
+            except ValueError:
+                announced = None
+            if announced is not None and announced != given[c]:
+                raise ValueError(f"column {c!r} is in {announced!r} by its name; the unit "
+                                 f"given for it, {given[c]!r}, contradicts it")
+            out[c] = given[c]
+        else:
+            out[c] = unit_of_column(c)
+    return out
 
 
 # -- atomic files -------------------------------------------------------------------------
@@ -156,14 +291,12 @@ def cleanup_temp_files(directory: PathLike, *, older_than_s: float | None = None
 
 
 # -- parquet ------------------------------------------------------------------------------
-def _screwerr_meta(columns: list[str], units: Mapping[str, str], config_hash: str,
+def _screwerr_meta(columns: list[str], units: Mapping[str, str] | None, config_hash: str,
                    extra_meta: Mapping[str, Any] | None) -> dict[str, Any]:
-    unknown = [c for c in units if c not in columns]
-    if unknown:
-        raise ValueError(f"units name columns that are not in the table: {unknown}; "
-                         f"columns are {columns}")
+    # every column gets a unit: the given ones, the others from their names (raises for
+    # a name that announces none)
     meta: dict[str, Any] = {"version": __version__, "config_hash": str(config_hash),
-                            "units": {c: str(units[c]) for c in columns if c in units}}
+                            "units": units_from_columns(columns, overrides=units)}
     for k, v in (extra_meta or {}).items():
         if k in ("version", "config_hash", "units"):
             raise ValueError(f"extra_meta may not override {k!r}")
@@ -228,12 +361,15 @@ def _to_table(data: Any, schema: pa.Schema | None = None) -> pa.Table:
     return table
 
 
-def write_parquet(path: PathLike, table_or_df: Any, *, units: Mapping[str, str],
+def write_parquet(path: PathLike, table_or_df: Any, *, units: Mapping[str, str] | None = None,
                   config_hash: str, extra_meta: Mapping[str, Any] | None = None,
                   compression: str = "snappy") -> Path:
     """Write a table (pyarrow Table, pandas DataFrame or dict of arrays) atomically.
 
-    ``units`` ``{column: unit}`` usually comes from :func:`units_from_columns`;
+    Every column is tagged with its unit: ``units`` ``{column: unit}`` (usually from
+    :func:`units_from_columns`) gives some or all of them, the others come from the
+    column names (:func:`unit_of_column`; a name that announces no unit and is not in
+    ``units`` raises ``ValueError``, and so does a given unit that contradicts its name).
     ``extra_meta`` adds JSON-able keys to the ``b"screwerr"`` schema metadata.
     Returns the final path.
     """
@@ -257,7 +393,7 @@ class ParquetStreamWriter:
     """
 
     def __init__(self, path: PathLike, schema: pa.Schema, *, config_hash: str,
-                 units: Mapping[str, str], extra_meta: Mapping[str, Any] | None = None,
+                 units: Mapping[str, str] | None = None, extra_meta: Mapping[str, Any] | None = None,
                  row_group_rows: int = ROW_GROUP_ROWS, compression: str = "snappy") -> None:
         if row_group_rows < 1:
             raise ValueError(f"row_group_rows must be >= 1, got {row_group_rows}")
