@@ -1,25 +1,110 @@
 """``screwerr`` commands: parse, call one library function, render.
 
 Exit codes: 0 success; 1 a ``checks:`` entry failed; 2 bad input (message, no
-traceback, nothing written); 3 an internal error (a bug: please report it).
+traceback, nothing written); 3 an internal error (a bug: please report it); 130
+interrupted (Ctrl-C; 128 + the signal number for SIGTERM/SIGHUP).
 """
 
 from __future__ import annotations
 
 import json
 import os
+import signal
 import sys
 import traceback
+from enum import Enum
 from pathlib import Path
 from typing import List, Optional
 
 import typer
+from typer.core import TyperCommand, TyperGroup, TyperOption
 
 from screwerr.cli import render
 
-app = typer.Typer(add_completion=False, no_args_is_help=True,
+EXIT_CODES = """Exit codes:
+  0    success
+  1    the run finished, but a checks: entry failed
+  2    bad input (the config, a flag, a fit, an unreachable pose) or a problem
+       of the environment (disk full, read-only or locked output): a message
+       naming the file, key or path; nothing written
+  3    an internal error (a bug in screwerr: please report it)
+  130  interrupted (Ctrl-C); 143 terminated (SIGTERM), 129 hung up (SIGHUP)"""
+
+
+def _epilog(*examples: str) -> str:
+    return "Examples:\n" + "\n".join(f"  {e}" for e in examples) + "\n\n" + EXIT_CODES
+
+
+def _flags_as_flags(params: list) -> list:
+    """typer's rich help shows a value type for boolean flags too (``--xlsx <bool>``,
+    ``--help <bool>``), as if they took a value: show none."""
+    for p in params:
+        if isinstance(p, TyperOption) and p.is_flag and p.metavar is None:
+            p.metavar = ""
+    return params
+
+
+class _Command(TyperCommand):
+    def get_params(self, ctx):
+        return _flags_as_flags(super().get_params(ctx))
+
+
+class _Group(TyperGroup):
+    def get_params(self, ctx):
+        return _flags_as_flags(super().get_params(ctx))
+
+
+class Model(str, Enum):
+    """The error model (``--model``)."""
+
+    exact = "exact"
+    linear = "linear"
+    both = "both"
+
+
+app = typer.Typer(add_completion=False, no_args_is_help=True, cls=_Group,
+                  context_settings={"help_option_names": ["-h", "--help"]},
                   help="Monte Carlo tolerance analysis of robot mechanisms "
-                       "(virtual-screw error model).")
+                       "(virtual-screw error model).",
+                  epilog=_epilog("screwerr validate configs/puma560.yaml",
+                                 "screwerr run configs/puma560.yaml --out results/puma",
+                                 "screwerr show results/puma",
+                                 'screwerr fit "40 H7/g6"'))
+
+
+def _version(value: bool) -> None:
+    if value:
+        from screwerr import __version__
+
+        typer.echo(f"screwerr {__version__}")
+        raise typer.Exit(0)
+
+
+@app.callback()
+def _app(version: bool = typer.Option(False, "--version", callback=_version,
+                                      is_eager=True, help="print the version and exit"),
+         ) -> None:
+    """Monte Carlo tolerance analysis of robot mechanisms (virtual-screw error model)."""
+
+
+def _model(model: Optional[Model]) -> Optional[str]:
+    return None if model is None else model.value
+
+
+def _notifier(plan, bar=None):
+    """What the library announces during a run of ``plan`` (on stderr, terminal or
+    not): ``compiling``, before the kernels compile (first run after installing). A
+    progress ``bar`` stands aside meanwhile (a line written under it would be torn)."""
+    def notify(what: str) -> None:
+        if what == "compiling":
+            from screwerr.execution.blocks import compile_estimate_s
+
+            if bar is not None:
+                bar.stop()
+            render.compiling(compile_estimate_s(plan))
+            if bar is not None:
+                bar.start()
+    return notify
 
 
 def _guard(fn):
@@ -37,9 +122,27 @@ def _guard(fn):
             raise typer.Exit(2)
         except typer.Exit:
             raise
-        except KeyboardInterrupt:
-            render.error("interrupted; no partial result files were left")
-            raise typer.Exit(130)
+        except KeyboardInterrupt as exc:
+            signum = getattr(exc, "signum", signal.SIGINT)
+            from screwerr.results.transaction import COMMITTED
+
+            name = signal.Signals(signum).name
+            render.error(f"interrupted ({name}) after the results were complete in "
+                         f"{COMMITTED[-1]}" if COMMITTED else
+                         f"interrupted ({name}); the results directory was left as it "
+                         "was before this run (staged files removed)")
+            raise typer.Exit(128 + signum)
+        except OSError as exc:
+            from screwerr.results.transaction import environment_error, \
+                is_environment_error
+
+            if not is_environment_error(exc):
+                render.err.print(traceback.format_exc())
+                render.error("internal error (a bug in screwerr); please report it "
+                             "with the config")
+                raise typer.Exit(3)
+            render.error(str(environment_error(exc, exc.filename or ".")))
+            raise typer.Exit(2)
         except Exception:  # a bug, not bad input
             render.err.print(traceback.format_exc())
             render.error("internal error (a bug in screwerr); please report it with "
@@ -48,27 +151,34 @@ def _guard(fn):
     return wrapper
 
 
-@app.command()
+@app.command(cls=_Command, epilog=_epilog(
+    "screwerr run configs/puma560.yaml --out results/puma",
+    "screwerr run configs/puma560.yaml --samples 2000 --seed 1 --model both",
+    "screwerr run configs/puma560.yaml --set sampling.samples=5000",
+    "screwerr run configs/puma560.yaml --set 'checks=[\"dpos_mm.p99 < 0.5\"]'"))
 @_guard
-def run(config: Path = typer.Argument(..., help="config YAML file"),
-        out: Optional[Path] = typer.Option(None, "--out", help="results directory"),
-        samples: Optional[int] = typer.Option(None, "--samples", help="number of samples"),
-        seed: Optional[int] = typer.Option(None, "--seed", help="random seed"),
-        model: Optional[str] = typer.Option(None, "--model", help="exact | linear | both"),
-        set_: List[str] = typer.Option([], "--set", help="override KEY=VALUE (YAML value)"),
-        workers: int = typer.Option(0, "--workers", help="threads (0: one per CPU)"),
+def run(config: Path = typer.Argument(..., metavar="CONFIG", help="config YAML file"),
+        out: Optional[Path] = typer.Option(None, "--out", help="results directory "
+                                           "(default: output.dir, or results/<name>)"),
+        samples: Optional[int] = typer.Option(None, "--samples", min=1,
+                                              help="number of samples"),
+        seed: Optional[int] = typer.Option(None, "--seed", min=0, help="random seed"),
+        model: Optional[Model] = typer.Option(None, "--model", case_sensitive=False,
+                                              help="error model (default: the config's)"),
+        set_: List[str] = typer.Option([], "--set", metavar="KEY=VALUE",
+                                       help="override a config key by dotted path "
+                                            "(YAML value); repeatable"),
+        workers: int = typer.Option(0, "--workers", min=0,
+                                    help="threads (0: one per CPU)"),
         xlsx: bool = typer.Option(False, "--xlsx", help="also write summary.xlsx"),
         ) -> None:
     """Sample, propagate, write results, print a summary, evaluate checks."""
     from screwerr.config import load_config
-    from screwerr.errors import InputError
     from screwerr.study import prepare, run as run_study
 
-    if workers < 0:
-        raise InputError(f"--workers must be 0 (one per CPU) or more, got {workers}")
     cfg = load_config(config, set_)
-    plan = prepare(cfg, samples=samples, seed=seed, model=model, out=out, overrides=set_,
-                   xlsx=True if xlsx else None)
+    plan = prepare(cfg, samples=samples, seed=seed, model=_model(model), out=out,
+                   overrides=set_, xlsx=True if xlsx else None)
     n_workers = workers or (os.cpu_count() or 1)
     if sys.stdout.isatty() and not os.environ.get("CI"):
         from rich.progress import BarColumn, Progress, TimeRemainingColumn
@@ -78,18 +188,21 @@ def run(config: Path = typer.Argument(..., help="config YAML file"),
                       console=render.out._console(), transient=True) as bar:
             task = bar.add_task(cfg.name, total=plan.samples)
             rec = run_study(plan, workers=n_workers,
-                            progress=lambda d, t: bar.update(task, completed=d))
+                            progress=lambda d, t: bar.update(task, completed=d),
+                            notify=_notifier(plan, bar))
     else:
-        rec = run_study(plan, workers=n_workers)
+        rec = run_study(plan, workers=n_workers, notify=_notifier(plan))
     render.run_summary(rec, str(plan.out_dir))
     if not rec["checks_passed"]:
         raise typer.Exit(1)
 
 
-@app.command()
+@app.command(cls=_Command)
 @_guard
-def validate(config: Path = typer.Argument(..., help="config YAML file"),
-             set_: List[str] = typer.Option([], "--set", help="override KEY=VALUE")) -> None:
+def validate(config: Path = typer.Argument(..., metavar="CONFIG", help="config YAML file"),
+             set_: List[str] = typer.Option([], "--set", metavar="KEY=VALUE",
+                                            help="override a config key (YAML value); "
+                                                 "repeatable")) -> None:
     """Parse and check a config; print mechanism, nominal poses and error sources."""
     from screwerr.config import load_config
     from screwerr.study import describe_sources, prepare
@@ -116,9 +229,11 @@ def validate(config: Path = typer.Argument(..., help="config YAML file"),
                          f"{', '.join(cfg.sweep.keys)}), every point valid")
 
 
-@app.command()
+@app.command(cls=_Command, epilog=_epilog('screwerr fit "40 H7/g6"',
+                                          "screwerr fit 40 H7 g6 --json"))
 @_guard
-def fit(designation: List[str] = typer.Argument(..., help='"40 H7/g6" or 40 H7 g6'),
+def fit(designation: List[str] = typer.Argument(..., metavar="DESIGNATION",
+                                                help='"40 H7/g6" or 40 H7 g6'),
         json_: bool = typer.Option(False, "--json", help="print JSON")) -> None:
     """ISO 286 limit deviations (um) of a hole/shaft fit and its clearance range."""
     from screwerr.maths.iso286 import parse_fit
@@ -131,58 +246,71 @@ def fit(designation: List[str] = typer.Argument(..., help='"40 H7/g6" or 40 H7 g
         render.fit(f)
 
 
-@app.command()
+@app.command(cls=_Command, epilog=_epilog(
+    "screwerr sweep configs/fits-sweep.yaml --out results/sweep",
+    "screwerr sweep configs/fits-sweep.yaml --samples 2000 --junit reports/sweep.xml"))
 @_guard
-def sweep(config: Path = typer.Argument(..., help="config YAML file with a sweep: grid"),
+def sweep(config: Path = typer.Argument(..., metavar="CONFIG",
+                                      help="config YAML file with a sweep: grid"),
           out: Optional[Path] = typer.Option(None, "--out", help="sweep results directory"),
-          samples: Optional[int] = typer.Option(None, "--samples", help="samples per point"),
-          seed: Optional[int] = typer.Option(None, "--seed", help="random seed"),
-          model: Optional[str] = typer.Option(None, "--model", help="exact | linear | both"),
-          set_: List[str] = typer.Option([], "--set", help="override KEY=VALUE (all points)"),
-          workers: int = typer.Option(0, "--workers", help="threads (0: one per CPU)"),
+          samples: Optional[int] = typer.Option(None, "--samples", min=1,
+                                                help="samples per point"),
+          seed: Optional[int] = typer.Option(None, "--seed", min=0, help="random seed"),
+          model: Optional[Model] = typer.Option(None, "--model", case_sensitive=False,
+                                                help="error model (default: the config's)"),
+          set_: List[str] = typer.Option([], "--set", metavar="KEY=VALUE",
+                                         help="override a config key (YAML value), all "
+                                              "points; repeatable"),
+          workers: int = typer.Option(0, "--workers", min=0,
+                                      help="threads (0: one per CPU)"),
           junit: Optional[Path] = typer.Option(None, "--junit", help="write JUnit XML here"),
           ) -> None:
     """Run every point of the config's sweep: grid; one summary row per point."""
-    from screwerr.errors import InputError
-    from screwerr.results.writers import write_text
-    from screwerr.sweep import junit_xml, plan_sweep, run_sweep
+    from screwerr.sweep import plan_sweep, run_sweep, write_junit
 
-    if workers < 0:
-        raise InputError(f"--workers must be 0 (one per CPU) or more, got {workers}")
     base, points, out_root = plan_sweep(config, set_, samples=samples, seed=seed,
-                                        model=model, out=out)
-    summary = run_sweep(base, points, out_root, workers=workers or (os.cpu_count() or 1))
+                                        model=_model(model), out=out)
+    summary = run_sweep(base, points, out_root, workers=workers or (os.cpu_count() or 1),
+                        notify=_notifier(points[0][2]) if points else None)
     render.sweep_summary(summary, str(out_root))
     if junit is not None:
-        write_text(junit, junit_xml(summary))
-    if not summary["passed"]:
-        raise typer.Exit(1)
+        write_junit(junit, summary)
+    if summary["exit_code"]:
+        raise typer.Exit(summary["exit_code"])
 
 
-@app.command()
+@app.command(cls=_Command)
 @_guard
-def show(results_dir: Path = typer.Argument(..., help="a results directory")) -> None:
+def show(results_dir: Path = typer.Argument(..., metavar="RESULTS_DIR",
+                                                 help="a results directory")) -> None:
     """Print a finished run's summary again."""
+    from screwerr.errors import InputError
     from screwerr.results.writers import read_run
 
     rec = read_run(results_dir)
-    render.run_summary(rec, str(results_dir))
+    try:
+        render.run_summary(rec, str(results_dir))
+    except render.RecordError as exc:   # an old or hand-edited run.json
+        raise InputError(exc.message(results_dir)) from None
 
 
-@app.command()
+@app.command(cls=_Command, help=(
+    "PNG figures of a run or a sweep.\n\nA run: errors along the trajectory, the cloud "
+    "at the worst pose, the contributor Pareto chart; a sweep: statistics against the "
+    "swept values."))
 @_guard
-def plot(results_dir: Path = typer.Argument(..., help="a run or sweep results directory"),
+def plot(results_dir: Path = typer.Argument(..., metavar="RESULTS_DIR",
+                                              help="a run or sweep results directory"),
          out: Optional[Path] = typer.Option(None, "--out", help="where the PNGs go "
                                             "(default: the results directory)")) -> None:
-    """PNG figures: errors along the trajectory, the cloud at the worst pose, the
-    contributor Pareto chart; for a sweep, statistics against the swept values."""
+    """PNG figures of a run or a sweep (the help text is the command's)."""
     from screwerr.products.plots import plot_results
 
     for p in plot_results(results_dir, out):
         render.out.print(f"wrote {p}")
 
 
-@app.command()
+@app.command(cls=_Command)
 @_guard
 def schema() -> None:
     """JSON Schema of the config file (for editors and CI linting)."""
@@ -191,8 +319,26 @@ def schema() -> None:
     typer.echo(json.dumps(config_json_schema(), indent=2))
 
 
+class Terminated(KeyboardInterrupt):
+    """SIGTERM or SIGHUP, handled like Ctrl-C: the run aborts cleanly."""
+
+    def __init__(self, signum: int) -> None:
+        super().__init__(signal.Signals(signum).name)
+        self.signum = signum
+
+
+def _terminate(signum, _frame):
+    raise Terminated(signum)
+
+
 def main() -> None:
-    app()
+    for sig in (signal.SIGTERM, signal.SIGHUP):
+        signal.signal(sig, _terminate)
+    try:
+        app()
+    finally:                  # the work is done: a late signal must not change the exit
+        for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP):
+            signal.signal(sig, signal.SIG_IGN)
 
 
 if __name__ == "__main__":

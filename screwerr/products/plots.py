@@ -35,8 +35,13 @@ def _plt():
 
 
 def plot_results(results_dir: str | Path, out_dir: str | Path | None = None) -> list[Path]:
-    """Write the figures of a run or sweep directory; returns the PNG paths."""
+    """Write the figures of a run or sweep directory; returns the PNG paths.
+
+    A run.json or sweep.json without a key the figures need (an old or hand-edited
+    file), or a results file that is missing, raises InputError naming the directory
+    and the key or file."""
     from screwerr.errors import InputError
+    from screwerr.results.writers import read_run
 
     d = Path(results_dir)
     out = Path(out_dir) if out_dir else d
@@ -45,12 +50,96 @@ def plot_results(results_dir: str | Path, out_dir: str | Path | None = None) -> 
     if not (d / "run.json").is_file():
         raise InputError(f"results directory '{d}' has no run.json or sweep.json; expected "
                          "the output of 'screwerr run' or 'screwerr sweep'")
+    rec = _Record(read_run(d), d, "run.json")
+    for key in ("name", "samples", "model"):       # all that is read, before any figure
+        rec[key]
+    col = _cloud_column(rec)
+    if rec["trajectory_max"][col]["p99"]["pose"] is not None:
+        rec["trajectory_max"][col]["p99"]["t_s"]
+    if rec.get("contributions"):
+        for r in rec["contributions"].list("dpos_mm_ms"):
+            r["parameter"], r["share"]
+    cols = _error_columns(rec)
+    summary = _file(d, "summary.parquet")
+    import pyarrow.parquet as pq
+
+    have = set(pq.read_schema(summary).names)
+    need = ["t_s"] + [f"{c}_{st}" for c in cols for st in ("min", "max", "mean", "p50",
+                                                          "p95", "p99")]
+    lacking = [n for n in need if n not in have]
+    if lacking:
+        raise InputError(f"results directory '{d}': summary.parquet has no column "
+                         f"'{lacking[0]}'; run screwerr again to rewrite it")
     out.mkdir(parents=True, exist_ok=True)
-    rec = json.loads((d / "run.json").read_text())
     paths = [_errors(d, rec, out), _cloud(d, rec, out)]
     if rec.get("contributions"):
         paths.append(_contributors(rec, out))
     return [p for p in paths if p is not None]
+
+
+class _Record:
+    """A run.json or sweep.json record whose missing keys raise InputError naming the
+    results directory and the key's dotted path."""
+
+    def __init__(self, value, d: Path, name: str, path: str = "") -> None:
+        self.value, self.d, self.name, self.path = value, d, name, path
+
+    def _missing(self, key, problem: str | None = None):
+        from screwerr.errors import InputError
+
+        at = f"{self.path}.{key}" if self.path else str(key)
+        what = f"has no key '{at}'" if problem is None else f"has '{at}' {problem}"
+        return InputError(f"results directory '{self.d}': {self.name} {what}, which the "
+                          "figures need; it was written by another version of screwerr or "
+                          "edited by hand: run screwerr again to rewrite it")
+
+    def __getitem__(self, key):
+        v = self.value
+        if isinstance(v, list) and isinstance(key, int):
+            ok = -len(v) <= key < len(v)
+        elif isinstance(v, dict):
+            ok = key in v
+        else:
+            raise self._missing(key, f"inside {type(v).__name__}, not a mapping")
+        if not ok:
+            raise self._missing(key)
+        x = v[key]
+        at = f"{self.path}.{key}" if self.path else str(key)
+        return _Record(x, self.d, self.name, at) if isinstance(x, (dict, list)) else x
+
+    def get(self, key, default=None):
+        return self[key] if isinstance(self.value, dict) and key in self.value else default
+
+    def list(self, key) -> list:
+        """A list value (of plain values or records)."""
+        v = self[key]
+        if not isinstance(v, _Record) or not isinstance(v.value, list):
+            raise self._missing(key, "not a list")
+        return [v[i] for i in range(len(v.value))]
+
+    def __bool__(self) -> bool:
+        return bool(self.value)
+
+
+def _error_columns(rec: _Record) -> list[str]:
+    cols = [str(c) for c in rec.list("columns")]
+    if not cols:
+        raise rec._missing("columns", "empty")
+    return cols
+
+
+def _cloud_column(rec: _Record) -> str:
+    return "dpos_mm" if "dpos_mm" in _error_columns(rec) else "dpos_mm_lin"
+
+
+def _file(d: Path, name: str) -> Path:
+    from screwerr.errors import InputError
+
+    f = d / name
+    if not f.is_file():
+        raise InputError(f"results directory '{d}' has no {name}, which the figures "
+                         "need; run screwerr again to rewrite the directory")
+    return f
 
 
 def _save(fig, path: Path) -> Path:
@@ -66,11 +155,12 @@ def _errors(d: Path, rec: dict, out: Path) -> Path:
     import pandas as pd
 
     plt = _plt()
-    s = pd.read_parquet(d / "summary.parquet")
+    s = pd.read_parquet(_file(d, "summary.parquet"))
     t = s["t_s"].to_numpy()
     wc = pd.read_parquet(d / "worstcase.parquet") if (d / "worstcase.parquet").is_file() \
         else None
-    cols = [c for c in rec["columns"] if not c.endswith("_lin")] or rec["columns"]
+    cols = [c for c in _error_columns(rec) if not c.endswith("_lin")] or \
+        _error_columns(rec)
     fig, axes = plt.subplots(4, 2, figsize=(12, 11), sharex=True)
     for ax, c in zip(axes.T.ravel(), cols):
         base = c[:-4] if c.endswith("_lin") else c
@@ -103,13 +193,14 @@ def _cloud(d: Path, rec: dict, out: Path) -> Path | None:
     import pyarrow.parquet as pq
 
     plt = _plt()
-    col = "dpos_mm" if "dpos_mm" in rec["columns"] else "dpos_mm_lin"
+    col = _cloud_column(rec)
     pose = rec["trajectory_max"][col]["p99"]["pose"]
     if pose is None:
         return None
     sfx = "" if col == "dpos_mm" else "_lin"
     names = [f"d{a}_mm{sfx}" for a in "xyz"]
-    tab = pq.read_table(d / "cloud.parquet", columns=names, filters=[("pose", "=", pose)])
+    tab = pq.read_table(_file(d, "cloud.parquet"), columns=names,
+                        filters=[("pose", "=", pose)])
     if tab.num_rows == 0:
         return None
     xyz = np.column_stack([tab.column(n).to_numpy() for n in names])
@@ -129,7 +220,7 @@ def _cloud(d: Path, rec: dict, out: Path) -> Path | None:
 
 def _contributors(rec: dict, out: Path, top: int = 15) -> Path:
     plt = _plt()
-    ranked = rec["contributions"]["dpos_mm_ms"][:top]
+    ranked = rec["contributions"].list("dpos_mm_ms")[:top]
     names = [r["parameter"] for r in ranked]
     share = np.array([r["share"] for r in ranked])
     fig, ax = plt.subplots(figsize=(10, 4.8))
@@ -150,9 +241,23 @@ def _sweep(d: Path, out: Path) -> Path:
     import pandas as pd
 
     plt = _plt()
-    meta = json.loads((d / "sweep.json").read_text())
-    df = pd.read_parquet(d / "sweep.parquet")
-    keys = meta["keys"]
+    from screwerr.errors import InputError
+
+    try:
+        meta = _Record(json.loads((d / "sweep.json").read_text(encoding="utf-8")), d,
+                       "sweep.json")
+    except (OSError, UnicodeDecodeError, ValueError) as e:
+        raise InputError(f"results directory '{d}': cannot read sweep.json ({e}); "
+                         "expected the output of 'screwerr sweep'") from None
+    df = pd.read_parquet(_file(d, "sweep.parquet"))
+    keys = [str(k) for k in meta.list("keys")]
+    meta["name"]
+    missing = [k for k in keys + ["dpos_mm_p99", "dpos_mm_max", "drot_rad_p99",
+                                  "drot_rad_max"] if k not in df.columns]
+    if missing:
+        raise InputError(f"results directory '{d}': sweep.parquet has no column "
+                         f"{', '.join(repr(k) for k in missing)}; run screwerr sweep again "
+                         "to rewrite it")
     stats = ["dpos_mm_p99", "dpos_mm_max", "drot_rad_p99", "drot_rad_max"]
     fig, axes = plt.subplots(len(keys), 2, figsize=(11, 3.6 * len(keys)), squeeze=False)
     for row, key in zip(axes, keys):
