@@ -182,11 +182,13 @@ class LimbBuilder:
 
     def universal(self, name: str, axis1, axis2) -> list[int]:
         """Two R joints at the current origin, axes (world, at home) ``axis1`` then
-        ``axis2``; the frame orientation is unchanged after it at home."""
+        ``axis2``; the frame orientation is unchanged after it at home. Each pin's frame
+        has z along the pin and x along the other pin (at home): the zero of a pin
+        clearance's ``phi``, one rule for every limb."""
         R = self.current[:3, :3]
         a1 = R.T @ np.asarray(axis1, float)
         a2 = R.T @ np.asarray(axis2, float)
-        A1, A2 = frame_z(a1)[:3, :3], frame_z(a2)[:3, :3]
+        A1, A2 = frame_z(a1, x_hint=a2)[:3, :3], frame_z(a2, x_hint=a1)[:3, :3]
         self.piece(frame_axes(A1, (0, 0, 0)))
         k1 = self._joint("R", f"{name}.1", 0.0, None)
         self.piece(frame_axes(A1.T @ A2, (0, 0, 0)))
