@@ -386,3 +386,15 @@ def test_contradicting_sweep_keys_are_refused(tmp_path, args, words):
     r = invoke("sweep", SWEEP, "--out", tmp_path / "sw", *args)
     assert r.exit_code == 2 and words in r.output, r.output
     assert not (tmp_path / "sw").exists()
+
+
+def test_a_symlinked_output_directory_stays_a_symlink(tmp_path):
+    real = tmp_path / "real"
+    real.mkdir()
+    (tmp_path / "link").symlink_to(real)
+    for n in (50, 60):
+        r = invoke("run", FITS, "--out", tmp_path / "link", "--samples", n)
+        assert r.exit_code in (0, 1), r.output
+    assert (tmp_path / "link").is_symlink() and (tmp_path / "link").resolve() == real
+    assert assert_one_complete_run(real)["samples"] == 60
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["link", "real"]

@@ -207,7 +207,8 @@ class ResultsDir:
     def open(cls, target: str | os.PathLike) -> "ResultsDir":
         target = Path(target)
         check_target(target)
-        target = target.expanduser().absolute()
+        # a symlinked directory: stage beside (and swap) the directory it points to
+        target = target.expanduser().resolve()
         rd = cls(target)
         try:
             rd.parent.mkdir(parents=True, exist_ok=True)
