@@ -74,12 +74,29 @@ Determinism
     integer counts). Splitting the same data into blocks of another size changes the
     moments only by rounding (~1e-16 relative) and the quantiles not at all.
 
+Other processes (partials)
+    Blocks may also be scanned by other :class:`PoseStats` (a worker process per task,
+    each made with the client's parameters, ``PoseStats(**client.params)``).
+    :meth:`PoseStats.partial` gives what their quantiles need, compact and picklable (a
+    :class:`StatsPartial`): the rows' ranges and, in exact mode, their stored values; in
+    histogram mode ONE histogram set, all the worker's sets merged exactly onto the final
+    grid of the worker's own range (``span <= n_bins`` bins per pose and column, counts
+    coded in about a byte a bin while no bin holds 255 values). The worker's block
+    summaries go back alongside. The client merges the partials (:meth:`PoseStats.merge`)
+    in any order into one merged set (re-keyed, exactly, to the grid of the range merged so far:
+    the exponent only grows with the range) and folds the summaries in block order; the
+    result is then bitwise that of one :class:`PoseStats` that scanned every block. Rows
+    already merged or scanned are refused (no partial counts twice), and a result needs
+    the rows merged and scanned to be the rows folded.
+
 ``min`` and ``max`` are always exact.
 """
 
 from __future__ import annotations
 
+import bisect
 from collections.abc import Sequence
+from dataclasses import dataclass
 import math
 import mmap
 import threading
@@ -709,14 +726,10 @@ def _merge_counts(out, cols, ef, kf, count, ex, k0, iw, has, wmin, wmax, hi, low
                     oo[i] += (int(u[j + 2 * i]) + int(u[j + 2 * i + 1])
                               + (int(h[j + 2 * i]) + int(h[j + 2 * i + 1])) * _UNIT)
                 j += 2 * m
-            while j < j1:
-                t = ((k0i + j) >> de) - kfi
-                end = min(j1, ((t + kfi + 1) << de) - k0i)
-                v = 0
-                for i in range(j, end):
-                    v += int(u[i]) + int(h[i]) * _UNIT
-                o[t] += v
-                j = end
+            for i in range(j, j1):                   # bin by bin: a final bin's first
+                v = int(u[i]) + int(h[i]) * _UNIT    # key on this set's lattice, ``key <<
+                if v:                                # de``, overflows an int64 where de is
+                    o[((k0i + i) >> de) - kfi] += v  # large (a set that saw only zeros)
 
 
 @njit(cache=True, nogil=True)
@@ -802,6 +815,152 @@ def _fold_block(count, K, a1, e1, a2, e2, vmin, vmax, cnt, k, s1, s2, mn, mx
                 vmax[p, c] = mx[p, c]
 
 
+# -- partials: the statistics of other processes, merged exactly -------------------------
+@njit(cache=True, nogil=True)
+def _partial_grid(vmin, vmax, n_bins, ef, kf, span):  # pragma: no cover
+    """The grid of a partial (or of the merged partials) per (pose, column): the final
+    grid of its own range ``[vmin, vmax]`` (:func:`_final_grid`: exponent ``ef``, first key
+    ``kf``) and ``span``, the keys from ``kf`` to the key of ``vmax`` (at most ``n_bins``);
+    0 for all three where the range is empty (``vmin > vmax``)."""
+    P, C = vmin.shape
+    for p in range(P):
+        for c in range(C):
+            a, b = vmin[p, c], vmax[p, c]
+            if not a <= b:
+                ef[p, c] = 0
+                kf[p, c] = 0
+                span[p, c] = 0
+                continue
+            e = _level(a, b, n_bins)
+            f = math.ldexp(1.0, -e)
+            k = np.floor(a * f)
+            ef[p, c] = e
+            kf[p, c] = int(k)
+            span[p, c] = int(np.floor(b * f) - k) + 1
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _fits(k0, n, de, k, N):  # pragma: no cover
+    """Whether keys ``k0 .. k0 + n - 1``, re-keyed by ``de``, land in ``k .. k + N - 1``."""
+    return (k0 >> de) - k >= 0 and ((k0 + n - 1) >> de) - k < N
+
+
+@njit(cache=True, nogil=True)
+def _acc_into(out, j, ef, kf, count, acc, ae, ak, aspan, ahas):  # pragma: no cover
+    """Add column ``j`` of the merged partials (counts ``acc`` (P, C, N) from key ``ak`` at
+    exponent ``ae``, ``aspan`` keys used) re-keyed to the grid ``ef``/``kf`` into ``out``
+    (P, N). Returns 1, adding nothing more, where some merged counts fall outside that
+    grid (a pose without values there, or a range the grid does not hold), else 0."""
+    P, N = out.shape
+    for p in range(P):
+        if not ahas[p, j]:
+            continue
+        if count[p] == 0 or ef[p, j] < ae[p, j]:
+            return 1
+        de = min(ef[p, j] - ae[p, j], 63)
+        k = int(kf[p, j])
+        k0 = ak[p, j]
+        n = aspan[p, j]
+        if not _fits(k0, n, de, k, N):
+            return 1
+        row = acc[p, j]
+        o = out[p]
+        if de == 0:
+            d = k0 - k
+            for t in range(n):
+                o[t + d] += row[t]
+        else:
+            for t in range(n):
+                v = row[t]
+                if v:
+                    o[((k0 + t) >> de) - k] += v
+    return 0
+
+
+@njit(cache=True, nogil=True)
+def _merge_partial(acc, ae, ak, aspan, amin, amax, ahas, flat, off, pe, pk, span, pmin,
+                   pmax, n_bins, tmp):  # pragma: no cover
+    """Add a partial's counts into the merged ones, exactly (the module docstring).
+
+    The partial holds, per (pose, column) with ``span > 0``, ``span`` counts from
+    ``flat[off]`` on its own grid (exponent ``pe``, first key ``pk``, range ``[pmin,
+    pmax]``). The merged counts ``acc`` (P, C, N) are on the grid of the range merged so
+    far, ``[amin, amax]`` (exponent ``ae``, first key ``ak``, ``aspan`` keys used). Both
+    are re-keyed to the grid of the union of the two ranges, whose exponent is at least
+    either (``_level`` only grows with the range), so every count keeps its bin. Checks
+    first, then adds: returns 1, changing nothing, if some count would not fit the new
+    grid (never, for a partial of :meth:`PoseStats.partial`), else 0. ``tmp``: work space
+    of ``N`` counters."""
+    P, C = pe.shape
+    N = n_bins
+    for sweep in range(2):                       # 0: check everything, 1: add
+        for p in range(P):
+            for c in range(C):
+                s = span[p, c]
+                if s == 0:
+                    continue
+                a, b = pmin[p, c], pmax[p, c]
+                had = ahas[p, c]
+                if had:
+                    a = min(a, amin[p, c])
+                    b = max(b, amax[p, c])
+                e = _level(a, b, N)
+                f = math.ldexp(1.0, -e)
+                k = int(np.floor(a * f))
+                dp = e - pe[p, c]
+                da = e - ae[p, c]
+                if sweep == 0:
+                    if s > N or dp < 0 or not _fits(pk[p, c], s, min(dp, 63), k, N):
+                        return 1
+                    if had and (da < 0 or not _fits(ak[p, c], aspan[p, c], min(da, 63), k,
+                                                    N)):
+                        return 1
+                    continue
+                row = acc[p, c]
+                if had and (da != 0 or k != ak[p, c]):
+                    de = min(da, 63)
+                    k0 = ak[p, c]
+                    for t in range(N):
+                        tmp[t] = 0
+                    for t in range(aspan[p, c]):
+                        v = row[t]
+                        if v:
+                            tmp[((k0 + t) >> de) - k] += v
+                    for t in range(N):
+                        row[t] = tmp[t]
+                de = min(dp, 63)
+                k0 = pk[p, c]
+                o = off[p * C + c]
+                if de == 0:
+                    d = k0 - k
+                    for t in range(s):
+                        row[t + d] += flat[o + t]
+                else:
+                    for t in range(s):
+                        v = flat[o + t]
+                        if v:
+                            row[((k0 + t) >> de) - k] += v
+                ae[p, c] = e
+                ak[p, c] = k
+                aspan[p, c] = int(np.floor(b * f)) - k + 1
+                amin[p, c] = a
+                amax[p, c] = b
+                ahas[p, c] = True
+    return 0
+
+
+@njit(cache=True, nogil=True)
+def _pack_column(flat, off, span, j, counts):  # pragma: no cover
+    """Column ``j`` of ``counts`` (P, N), the first ``span[p, j]`` bins of each pose, into
+    ``flat`` at ``off[p * C + j]``."""
+    P, C = span.shape
+    for p in range(P):
+        o = off[p * C + j]
+        row = counts[p]
+        for t in range(span[p, j]):
+            flat[o + t] = row[t]
+
+
 def _prefaulted(shape: tuple[int, ...], dtype) -> np.ndarray:
     """A zeroed array whose pages are mapped now (Linux ``MAP_POPULATE``).
 
@@ -863,6 +1022,168 @@ class BlockSummary(NamedTuple):
     s2: np.ndarray
     min: np.ndarray
     max: np.ndarray
+
+
+class _RowSet:
+    """Sample row ranges ``[a, b)``, kept sorted, disjoint and coalesced (adjacent or
+    overlapping ranges are one): as many entries as there are gaps, not blocks."""
+
+    def __init__(self) -> None:
+        self._a: list[int] = []
+        self._b: list[int] = []
+
+    def ranges(self) -> list[tuple[int, int]]:
+        return list(zip(self._a, self._b))
+
+    def overlaps(self, a: int, b: int) -> bool:
+        """Whether ``[a, b)`` (non-empty) shares a row with the set."""
+        i = bisect.bisect_right(self._a, a) - 1      # the last range starting by a
+        if i >= 0 and self._b[i] > a:
+            return True
+        return i + 1 < len(self._a) and self._a[i + 1] < b
+
+    def add(self, a: int, b: int) -> None:
+        if a >= b:
+            return
+        i = bisect.bisect_left(self._b, a)           # the first range ending at or after a
+        j = bisect.bisect_right(self._a, b)          # ... past the last starting by b
+        if i < j:
+            a, b = min(a, self._a[i]), max(b, self._b[j - 1])
+        self._a[i:j] = [a]
+        self._b[i:j] = [b]
+
+
+@dataclass(frozen=True, eq=False)
+class _Coded:
+    """Non-negative integers ``v`` stored compactly: ``base`` (the smallest unsigned dtype
+    that makes the whole smallest) holds ``min(v, cap)``, and the values ``>= cap`` (``cap``
+    the dtype's largest) are ``big`` at the indexes ``at``."""
+
+    base: np.ndarray
+    at: np.ndarray
+    big: np.ndarray
+
+    @staticmethod
+    def of(v: np.ndarray) -> _Coded:
+        v = np.asarray(v, np.int64)
+        top = int(v.max()) if v.size else 0
+        big_dt = np.min_scalar_type(top) if top > 0 else np.dtype(np.uint8)
+        at_dt = np.dtype(np.uint32 if v.size < 2**32 else np.uint64)
+        best = None
+        for dt in (np.uint8, np.uint16, np.uint32, np.uint64):
+            dt = np.dtype(dt)
+            cap = np.iinfo(dt).max
+            n_big = int(np.count_nonzero(v >= cap)) if top >= cap else 0
+            size = v.size * dt.itemsize + n_big * (at_dt.itemsize + big_dt.itemsize)
+            if best is None or size < best[0]:
+                best = (size, dt, cap, n_big)
+            if n_big == 0:
+                break                                # a wider dtype only costs more
+        _, dt, cap, n_big = best
+        at = (np.flatnonzero(v >= cap).astype(at_dt) if n_big else np.zeros(0, at_dt))
+        return _Coded(np.minimum(v, cap).astype(dt), at, v[at].astype(big_dt))
+
+    def values(self) -> np.ndarray:
+        v = self.base.astype(np.int64)
+        v[self.at.astype(np.intp)] = self.big
+        return v
+
+    @property
+    def nbytes(self) -> int:
+        return self.base.nbytes + self.at.nbytes + self.big.nbytes
+
+
+@dataclass(frozen=True, eq=False)
+class _Packed:
+    """A vector of counts (int64, non-negative), coded whole (``gaps`` None) or, where
+    fewer bytes, as its non-zero entries: ``values`` at the positions
+    ``cumsum(gaps)``."""
+
+    n: int
+    gaps: _Coded | None
+    values: _Coded
+
+    @staticmethod
+    def of(flat: np.ndarray) -> _Packed:
+        dense = _Packed(flat.size, None, _Coded.of(flat))
+        pos = np.flatnonzero(flat)
+        if 2 * pos.size >= flat.size:                 # sparse takes >= 2 bytes a value
+            return dense
+        sparse = _Packed(flat.size, _Coded.of(np.diff(pos, prepend=0)),
+                         _Coded.of(flat[pos]))
+        return sparse if sparse.nbytes < dense.nbytes else dense
+
+    def counts(self) -> np.ndarray:
+        if self.gaps is None:
+            v = self.values.values()
+            if v.size != self.n:
+                raise ValueError(f"a partial's counts hold {v.size} bins, expected "
+                                 f"{self.n}")
+            return v
+        pos = np.cumsum(self.gaps.values())
+        v = self.values.values()
+        if pos.size != v.size or (pos.size and (pos[-1] >= self.n or pos[0] < 0)):
+            raise ValueError("a partial's counts are not consistent (positions)")
+        out = np.zeros(self.n, np.int64)
+        out[pos] = v
+        return out
+
+    @property
+    def nbytes(self) -> int:
+        return self.values.nbytes + (0 if self.gaps is None else self.gaps.nbytes)
+
+
+@dataclass(frozen=True, eq=False)
+class StatsPartial:
+    """What a :class:`PoseStats` holds of the quantiles of the rows it scanned (and of the
+    partials merged into it), for :meth:`PoseStats.merge` in another one: made by
+    :meth:`PoseStats.partial`, picklable (numpy arrays and plain values only).
+
+    ``rows`` ``(k, 2)`` int64 are the sample row ranges ``[start, stop)`` it holds (sorted,
+    disjoint, coalesced). The parameters ``n_poses``, ``columns``, ``n_samples_total``,
+    ``exact_limit`` and ``n_bins`` are those of the :class:`PoseStats` that made it;
+    :meth:`PoseStats.merge` takes it only into one made with the same ones.
+
+    Exact mode: ``values`` ``(sum of the ranges' lengths, n_poses, n_columns)`` float64,
+    the stored rows of the ranges one after the other (invalid sample-poses are +inf).
+
+    Histogram mode: ONE histogram set, whatever the number of blocks and scans: per
+    (pose, column) the counts on the final grid of its own range ``[vmin, vmax]`` (``vmin``
+    and ``vmax`` ``(n_poses, n_columns)``, +inf/-inf where it has no values), i.e. the
+    exponent of that range and ``span <= n_bins`` keys from the key of ``vmin`` to that of
+    ``vmax``; the spans of the (pose, column)s one after the other in ``counts`` (a
+    :class:`_Packed` vector of at most ``n_poses * n_columns * n_bins`` counts, about one
+    byte a bin while no bin holds 255 values). The block summaries are not part of it: the
+    caller hands them over alongside and folds them in row order as in one process.
+    """
+
+    n_poses: int
+    columns: tuple[str, ...]
+    n_samples_total: int
+    exact_limit: Any
+    n_bins: int
+    rows: np.ndarray
+    values: np.ndarray | None = None
+    vmin: np.ndarray | None = None
+    vmax: np.ndarray | None = None
+    counts: _Packed | None = None
+
+    @property
+    def params(self) -> dict[str, Any]:
+        return {"n_poses": self.n_poses, "columns": list(self.columns),
+                "n_samples_total": self.n_samples_total, "exact_limit": self.exact_limit,
+                "n_bins": self.n_bins}
+
+    @property
+    def n_rows(self) -> int:
+        """The number of sample rows it holds."""
+        return int((self.rows[:, 1] - self.rows[:, 0]).sum())
+
+    @property
+    def nbytes(self) -> int:
+        """The bytes of its arrays (a pickle adds about a kilobyte)."""
+        return sum(0 if a is None else a.nbytes for a in
+                   (self.rows, self.values, self.vmin, self.vmax, self.counts))
 
 
 class _Counts:
@@ -980,6 +1301,7 @@ class BlockScan:
         self._next = -1                              # closed
         with st._lock:
             st._scanned += 1
+            st._filled.add(self._start, self._start + n)
         if not st.exact:
             st._checkin(self._h)
         return s
@@ -1005,10 +1327,14 @@ class PoseStats:
         ``8 * n_poses * n_columns * n_bins`` bytes (12 if more than 2**31 - 1 samples),
         plus 2 bytes per value of the largest block it scans (the block's bin indexes; 4
         if ``n_bins >= 32767``), and ``4 * n_poses * n_bins`` while a result is computed
-        (one column at a time; 8 beyond 2**31 - 1 samples).
+        (one column at a time; 8 beyond 2**31 - 1 samples). A :class:`PoseStats` that
+        merges partials (:meth:`merge`) holds one merged set of
+        ``4 * n_poses * n_columns * n_bins`` bytes (8 beyond 2**31 - 1 samples).
 
     See the module docstring for the two steps per block, validity, accuracy, the
-    quantile error bound and determinism.
+    quantile error bound, determinism and the partials of other processes
+    (:meth:`partial`, :meth:`merge`: a worker's :class:`PoseStats` must be made with the
+    same parameters as the client's, :attr:`params`).
     """
 
     def __init__(self, n_poses: int, columns: Sequence[str], *, n_samples_total: int,
@@ -1031,8 +1357,12 @@ class PoseStats:
         self.n_poses = P
         self.n_samples_total = n_samples_total
         self.n_bins = n_bins
+        self.exact_limit = exact_limit
         self.exact = n_samples_total * n_poses <= exact_limit
         self._rows = 0
+        self._filled = _RowSet()             # rows whose values are in the quantile state
+        self._n_merges = 0                   # partials merged (PoseStats.merge)
+        self._acc: dict[str, np.ndarray] | None = None   # ... their merged counts
         # moments: count, shift K, compensated sums of (x - K) and (x - K)**2, min, max
         self._count = np.zeros(P, np.int64)
         self._shift = np.zeros((P, C))
@@ -1134,11 +1464,178 @@ class PoseStats:
         """Scan and fold the next block (single-threaded use)."""
         self.fold(self.scan(block, valid, start=self._rows))
 
+    # -- other processes: partials ------------------------------------------------------
+    @property
+    def params(self) -> dict[str, Any]:
+        """The parameters this was made with: ``PoseStats(**stats.params)`` makes one whose
+        :meth:`partial` this one can :meth:`merge` (the same quantile mode, grids and
+        dtypes)."""
+        return {"n_poses": self.n_poses, "columns": list(self.columns),
+                "n_samples_total": self.n_samples_total, "exact_limit": self.exact_limit,
+                "n_bins": self.n_bins}
+
+    def partial(self) -> StatsPartial:
+        """What the quantiles need of the rows scanned here (and of the partials merged
+        here), compact and picklable, for :meth:`merge` into the :class:`PoseStats` of
+        another process (:class:`StatsPartial`): in exact mode the stored rows with their
+        ranges, in histogram mode all the histogram sets merged, exactly, into one on the
+        grid of their own range (``O(n_poses * n_columns * n_bins)`` whatever the number of
+        blocks). The block summaries are not in it: hand them over alongside, to be folded
+        in row order. This one is left as it is (scanning can go on; a later partial holds
+        these rows again). No scan may be running.
+
+        The :class:`PoseStats` that makes it must have been made with the same parameters
+        as the one that merges it (``PoseStats(**client.params)``): :meth:`merge` checks.
+        """
+        P, C = self.n_poses, len(self.columns)
+        with self._lock:
+            if not self.exact and len(self._idle) != len(self._counts):
+                raise RuntimeError("partial() while blocks are being scanned: close every "
+                                   "scan first")
+            ranges = self._filled.ranges()
+            sets = list(self._counts) if not self.exact else []
+        rows = np.array(ranges, np.int64).reshape(-1, 2)
+        meta = dict(n_poses=P, columns=tuple(self.columns),
+                    n_samples_total=self.n_samples_total, exact_limit=self.exact_limit,
+                    n_bins=self.n_bins, rows=rows)
+        if self.exact:
+            values = (np.concatenate([self._store[a:b] for a, b in ranges]) if ranges else
+                      np.empty((0, P, C)))
+            return StatsPartial(**meta, values=values)
+        vmin = np.full((P, C), np.inf)
+        vmax = np.full((P, C), -np.inf)
+        for h in sets:                   # wmin/wmax are +-inf where a set has no values
+            np.minimum(vmin, h.wmin, out=vmin)
+            np.maximum(vmax, h.wmax, out=vmax)
+        a = self._acc
+        if a is not None:
+            np.minimum(vmin, a["min"], out=vmin)
+            np.maximum(vmax, a["max"], out=vmax)
+        ef = np.zeros((P, C), np.int64)
+        kf = np.zeros((P, C), np.int64)
+        span = np.zeros((P, C), np.int64)
+        _partial_grid(vmin, vmax, self.n_bins, ef, kf, span)
+        flag = (span > 0).any(axis=1).astype(np.int64)      # poses with values
+        off = np.concatenate([[0], np.cumsum(span.ravel())])
+        flat = np.zeros(int(off[-1]), np.int64)
+        kff = kf.astype(np.float64)
+        big = self.n_samples_total >= 2**31 - 1
+        for j in range(C):
+            counts = np.zeros((1, P, self.n_bins), np.int64 if big else np.int32)
+            cols = np.array([j], np.int64)
+            for h in sets:
+                _merge_counts(counts, cols, ef, kff, flag, h.ex, h.k0, h.iw, h.has, h.wmin,
+                              h.wmax, h.hi, h.low)
+            if a is not None and _acc_into(counts[0], j, ef, kff, flag, a["counts"], a["e"],
+                                           a["k"], a["span"], a["has"]):
+                raise AssertionError("merged counts outside their own range")  # never
+            _pack_column(flat, off, span, j, counts[0])
+        return StatsPartial(**meta, vmin=vmin, vmax=vmax, counts=_Packed.of(flat))
+
+    def merge(self, partial: StatsPartial) -> None:
+        """Add a :meth:`partial` of another :class:`PoseStats` (e.g. of a worker process,
+        made with the same parameters: :attr:`params`) to the quantile state, exactly: in
+        any order, for distinct sample rows (rows already here, scanned or merged, raise
+        ``ValueError``: a partial cannot be merged twice). Memory stays
+        ``O(n_poses * n_columns * n_bins)`` (histogram mode: the partials are added into one
+        merged set) however many are merged. The partial's block summaries must be folded
+        (:meth:`fold`, in row order) as well; a result then needs the rows merged and
+        scanned here to be exactly the rows folded. Not thread-safe: one thread, like
+        :meth:`fold`.
+
+        The result is bitwise that of one :class:`PoseStats` that scanned every block."""
+        if not isinstance(partial, StatsPartial):
+            raise TypeError(f"merge takes a StatsPartial (PoseStats.partial()), got "
+                            f"{type(partial).__name__}")
+        mine, theirs = self.params, partial.params
+        diff = [f"{k}={theirs[k]!r} (here {mine[k]!r})" for k in mine
+                if theirs[k] != mine[k]]
+        if diff:
+            raise ValueError("the partial was made by a PoseStats with other parameters: "
+                             + ", ".join(diff) + "; make the worker's PoseStats with the "
+                             "same ones (PoseStats(**stats.params))")
+        P, C, N = self.n_poses, len(self.columns), self.n_bins
+        rows = np.asarray(partial.rows)
+        if rows.ndim != 2 or rows.shape[1] != 2 or rows.dtype.kind not in "iu":
+            raise ValueError(f"a partial's rows must be (k, 2) integers, got {rows.shape}")
+        ranges = [(int(a), int(b)) for a, b in rows]
+        last = 0
+        for a, b in ranges:
+            if not last <= a < b <= self.n_samples_total:
+                raise ValueError(f"a partial's rows must be sorted, disjoint, non-empty "
+                                 f"ranges within 0..{self.n_samples_total}, got {ranges}")
+            last = b
+        with self._lock:
+            for a, b in ranges:
+                if self._filled.overlaps(a, b):
+                    raise ValueError(f"rows of {a}..{b} are already in these statistics "
+                                     f"(a partial merged twice, or rows scanned here too)")
+        n = sum(b - a for a, b in ranges)
+        if self.exact:
+            v = partial.values
+            if (not isinstance(v, np.ndarray) or v.dtype != np.float64
+                    or v.shape != (n, P, C)):
+                raise ValueError(f"a partial's values must be float64 of shape ({n}, {P}, "
+                                 f"{C}), got {getattr(v, 'shape', type(v).__name__)}")
+            o = 0
+            for a, b in ranges:
+                self._store[a:b] = v[o:o + b - a]
+                o += b - a
+        else:
+            vmin, vmax = partial.vmin, partial.vmax
+            for name, x in (("vmin", vmin), ("vmax", vmax)):
+                if (not isinstance(x, np.ndarray) or x.dtype != np.float64
+                        or x.shape != (P, C)):
+                    raise ValueError(f"a partial's {name} must be float64 of shape "
+                                     f"({P}, {C})")
+            has = vmin <= vmax
+            if not (np.isfinite(vmin[has]).all() and np.isfinite(vmax[has]).all()
+                    and (has == has[:, :1]).all()):
+                raise ValueError("a partial's ranges must be finite, for every column of a "
+                                 "pose or none")
+            pe = np.zeros((P, C), np.int64)
+            pk = np.zeros((P, C), np.int64)
+            span = np.zeros((P, C), np.int64)
+            _partial_grid(vmin, vmax, N, pe, pk, span)
+            off = np.concatenate([[0], np.cumsum(span.ravel())])
+            if not isinstance(partial.counts, _Packed) or partial.counts.n != off[-1]:
+                raise ValueError(f"a partial's counts must be {int(off[-1])} bins for its "
+                                 f"ranges")
+            flat = partial.counts.counts()
+            if self._acc is None:
+                big = self.n_samples_total >= 2**31 - 1
+                self._acc = {"counts": np.zeros((P, C, N), np.int64 if big else np.int32),
+                             "e": np.zeros((P, C), np.int64),
+                             "k": np.zeros((P, C), np.int64),
+                             "span": np.zeros((P, C), np.int64),
+                             "min": np.full((P, C), np.inf),
+                             "max": np.full((P, C), -np.inf),
+                             "has": np.zeros((P, C), bool),
+                             "tmp": np.zeros(N, np.int64 if big else np.int32)}
+            a = self._acc
+            if _merge_partial(a["counts"], a["e"], a["k"], a["span"], a["min"], a["max"],
+                              a["has"], flat, off, pe, pk, span, vmin, vmax, N, a["tmp"]):
+                raise ValueError("a partial's counts do not fit its ranges")
+        with self._lock:
+            for a, b in ranges:
+                self._filled.add(a, b)
+            self._n_merges += 1
+
+    def _check_filled(self) -> None:
+        """With partials merged: the rows scanned or merged must be the rows folded."""
+        if not self._n_merges:
+            return
+        held = self._filled.ranges()
+        if held != ([(0, self._rows)] if self._rows else []):
+            raise ValueError(f"the rows merged and scanned here, {held}, are not the rows "
+                             f"folded, 0..{self._rows}: merge the partial of every block "
+                             f"folded, and fold the summaries of every partial merged")
+
     # -- the final grid -----------------------------------------------------------------
     def _grid(self) -> tuple[np.ndarray, np.ndarray]:
         """Histogram mode: the final grid's bin widths and lower edges (P, C) (module
         docstring); cached until the next scan."""
-        key = (self._scanned, self._rows)
+        key = (self._scanned, self._rows, self._n_merges)
         if self._final is None or self._final[0] != key:
             P, C = self.n_poses, len(self.columns)
             ef = np.zeros((P, C), np.int64)
@@ -1163,6 +1660,14 @@ class PoseStats:
         for h in list(self._counts):
             _merge_counts(counts, cols, ef, kf, self._count, h.ex, h.k0, h.iw, h.has,
                           h.wmin, h.wmax, h.hi, h.low)
+        if self._acc is not None:
+            self._check_filled()
+            a = self._acc
+            if _acc_into(counts[0], j, ef, kf, self._count, a["counts"], a["e"], a["k"],
+                         a["span"], a["has"]):
+                raise ValueError("the merged partials hold values outside the range of the "
+                                 "folded block summaries: fold the summaries of every "
+                                 "partial merged (and of no other rows)")
         self._merged = (key, j, counts[0])
         return counts[0]
 
@@ -1229,6 +1734,7 @@ class PoseStats:
         return out
 
     def _exact_quantiles(self, j: int, qs: np.ndarray) -> np.ndarray:
+        self._check_filled()
         rows, P = self._rows, self.n_poses
         if rows == 0:
             return np.full((len(qs), P), np.nan)
