@@ -158,7 +158,8 @@ def _guard(fn):
     "screwerr run configs/puma560.yaml --set 'checks=[\"dpos_mm.p99 < 0.5\"]'"))
 @_guard
 def run(config: Path = typer.Argument(..., metavar="CONFIG", help="config YAML file"),
-        out: Optional[Path] = typer.Option(None, "--out", help="results directory "
+        out: Optional[str] = typer.Option(None, "--out", metavar="DIR",
+                                          help="results directory "
                                            "(default: output.dir, or results/<name>)"),
         samples: Optional[int] = typer.Option(None, "--samples", min=1,
                                               help="number of samples"),
@@ -252,7 +253,8 @@ def fit(designation: List[str] = typer.Argument(..., metavar="DESIGNATION",
 @_guard
 def sweep(config: Path = typer.Argument(..., metavar="CONFIG",
                                       help="config YAML file with a sweep: grid"),
-          out: Optional[Path] = typer.Option(None, "--out", help="sweep results directory"),
+          out: Optional[str] = typer.Option(None, "--out", metavar="DIR",
+                                            help="sweep results directory"),
           samples: Optional[int] = typer.Option(None, "--samples", min=1,
                                                 help="samples per point"),
           seed: Optional[int] = typer.Option(None, "--seed", min=0, help="random seed"),
@@ -268,8 +270,16 @@ def sweep(config: Path = typer.Argument(..., metavar="CONFIG",
     """Run every point of the config's sweep: grid; one summary row per point."""
     from screwerr.sweep import plan_sweep, run_sweep, write_junit
 
-    base, points, out_root = plan_sweep(config, set_, samples=samples, seed=seed,
-                                        model=_model(model), out=out)
+    from screwerr.errors import ScrewerrError
+    from screwerr.sweep import write_invalid_junit
+
+    try:
+        base, points, out_root = plan_sweep(config, set_, samples=samples, seed=seed,
+                                            model=_model(model), out=out)
+    except ScrewerrError as exc:         # nothing runs; the CI report still says why
+        if junit is not None:
+            write_invalid_junit(junit, config, str(exc))
+        raise
     summary = run_sweep(base, points, out_root, workers=workers or (os.cpu_count() or 1),
                         notify=_notifier(points[0][2]) if points else None)
     render.sweep_summary(summary, str(out_root))
@@ -287,7 +297,20 @@ def show(results_dir: Path = typer.Argument(..., metavar="RESULTS_DIR",
     from screwerr.errors import InputError
     from screwerr.results.writers import read_run
 
+    from screwerr.results.transaction import missing_files
+
+    if (results_dir / "sweep.json").is_file() and not (results_dir / "run.json").exists():
+        raise InputError(f"'{results_dir}' is a sweep directory: its table is "
+                         f"{results_dir / 'sweep.csv'}; show one of its points with "
+                         f"'screwerr show {results_dir / 'point-000'}'")
     rec = read_run(results_dir)
+    missing = missing_files(results_dir)
+    if missing:
+        raise InputError(f"results directory '{results_dir}' is incomplete: "
+                         f"{', '.join(missing[:3])}{' and more' if len(missing) > 3 else ''}"
+                         f" listed in its run.json manifest "
+                         f"{'is' if len(missing) == 1 else 'are'} missing or changed in "
+                         f"size; run the study again")
     try:
         render.run_summary(rec, str(results_dir))
     except render.RecordError as exc:   # an old or hand-edited run.json

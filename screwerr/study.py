@@ -152,6 +152,10 @@ def prepare(cfg, *, samples: int | None = None, seed: int | None = None,
     else:
         cloud_n = n if cloud == "all" else min(int(cloud), n)
     if out is not None:
+        if not str(out).strip():
+            from screwerr.results.transaction import check_target
+
+            check_target(str(out))              # an empty --out: refused, named
         out_dir = Path(out)
     elif cfg.output.dir:
         out_dir = Path(cfg.output.dir)

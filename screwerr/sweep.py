@@ -90,6 +90,8 @@ def plan_sweep(path: str | Path, overrides=(), **run_opts) -> tuple[object, list
                           file=str(path), path="sweep")
     _check_keys(base, path, overrides, run_opts)
     out_root = run_opts.pop("out", None)
+    if out_root is not None and not str(out_root).strip():
+        check_target(str(out_root))             # an empty --out: refused, named
     out_root = Path(out_root) if out_root else (
         Path(base.output.dir) if base.output.dir else Path("results") / base.name / "sweep")
     check_target(out_root)
@@ -191,7 +193,7 @@ def junit_xml(summary: dict) -> str:
     point that failed to run is one case with an ``<error>``."""
     cases = []                                   # (name, seconds, failure, error)
     for p in summary["points"]:
-        label = f"point {p['point']}: " + ", ".join(p["overrides"])
+        label = p.get("label") or f"point {p['point']}: " + ", ".join(p["overrides"])
         t = p.get("time_s") or 0.0
         if p.get("status") == "error":
             cases.append((label, t, None, p.get("error") or "the point failed to run"))
@@ -237,3 +239,12 @@ def write_junit(path: str | Path, summary: dict) -> Path:
         return write_text(path, junit_xml(summary))
     except OSError as exc:
         raise environment_error(exc, path) from None
+
+
+def write_invalid_junit(path: str | Path, config: str | Path, message: str) -> Path:
+    """A JUnit report for a sweep refused before it ran (bad input in a point): one
+    test case with an ``<error>``, so that a CI job's report says why."""
+    return write_junit(path, {"name": Path(config).stem, "points": [
+        {"point": None, "label": "sweep configuration", "overrides": [],
+         "status": "error", "exit_code": 2, "error": message, "time_s": 0.0,
+         "checks": []}]})

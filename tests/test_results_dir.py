@@ -102,8 +102,10 @@ def test_refused_output_paths(tmp_path, monkeypatch, target):
     r = invoke("run", FITS, "--out", target, "--samples", 50)
     assert r.exit_code == 2, r.output
     assert "Traceback" not in r.output
-    if target in ("/", "~", ""):       # typer reads '' as the current directory
-        assert {"/": "root", "~": "home", "": "current"}[target] + " directory" in r.output
+    if target in ("/", "~"):
+        assert {"/": "root", "~": "home"}[target] + " directory" in r.output
+    if target == "":
+        assert "empty or blank path" in r.output
     assert sorted(p.name for p in tmp_path.iterdir()) in (["cwd"], ["a-file", "cwd"])
     assert list((tmp_path / "cwd").iterdir()) == []
 
@@ -398,3 +400,79 @@ def test_a_symlinked_output_directory_stays_a_symlink(tmp_path):
     assert (tmp_path / "link").is_symlink() and (tmp_path / "link").resolve() == real
     assert assert_one_complete_run(real)["samples"] == 60
     assert sorted(p.name for p in tmp_path.iterdir()) == ["link", "real"]
+
+
+def test_the_current_directory_is_refused(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    r = invoke("run", FITS, "--out", ".", "--samples", 50)
+    assert r.exit_code == 2 and "current directory" in r.output
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_plot_figures_join_the_manifest_and_the_next_run_replaces_them(tmp_path):
+    out = tmp_path / "o"
+    assert invoke("run", FITS, "--out", out, "--samples", 100).exit_code in (0, 1)
+    assert invoke("plot", out).exit_code == 0
+    rec = assert_one_complete_run(out)
+    assert {"errors.png", "contributors.png"} <= set(rec["manifest"])
+    r = invoke("run", FITS, "--out", out, "--samples", 120)
+    assert r.exit_code in (0, 1), r.output
+    assert not (out / "errors.png").exists()
+    assert_one_complete_run(out)
+
+
+def test_an_output_inside_another_results_directory_is_refused(tmp_path):
+    run = tmp_path / "run"
+    assert invoke("run", FITS, "--out", run, "--samples", 50).exit_code in (0, 1)
+    sw = tmp_path / "sw"
+    assert invoke("sweep", SWEEP, "--out", sw, "--samples", 50,
+                  "--set", 'sweep.keys={"tolerances.2.value": ["2 um"]}').exit_code in (0, 1)
+    for inner in (run / "inner", sw / "point-000", sw / "point-000" / "x"):
+        r = invoke("run", FITS, "--out", inner, "--samples", 50)
+        assert r.exit_code == 2 and "lies inside the results directory" in r.output, inner
+    assert_one_complete_run(run)
+    assert_one_complete_run(sw, "sweep.json")
+
+
+def test_a_listed_file_the_user_changed_is_not_overwritten(tmp_path):
+    out = tmp_path / "o"
+    assert invoke("run", FITS, "--out", out, "--samples", 50).exit_code in (0, 1)
+    (out / "summary.csv").write_text("mine\n")
+    r = invoke("run", FITS, "--out", out, "--samples", 60)
+    assert r.exit_code == 2 and "changed since screwerr wrote them: summary.csv" in r.output
+    assert (out / "summary.csv").read_text() == "mine\n"
+
+
+@pytest.mark.parametrize("name", ["n" * 300, "a\x1b[31mred", "evil\u202etxt.csv",
+                                  "zero\u200bwidth"])
+def test_unusable_or_misleading_output_names_are_refused(tmp_path, name):
+    r = invoke("run", FITS, "--out", tmp_path / "sub" / name, "--samples", 50)
+    assert r.exit_code == 2, r.output
+    assert "bytes long" in r.output or "control or invisible" in r.output
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_show_says_when_a_directory_is_incomplete_or_a_sweep(tmp_path):
+    out = tmp_path / "o"
+    assert invoke("run", FITS, "--out", out, "--samples", 50).exit_code in (0, 1)
+    (out / "summary.parquet").unlink()
+    r = invoke("show", out)
+    assert r.exit_code == 2 and "incomplete: summary.parquet" in r.output
+    sw = tmp_path / "sw"
+    assert invoke("sweep", SWEEP, "--out", sw, "--samples", 50,
+                  "--set", 'sweep.keys={"tolerances.2.value": ["2 um"]}').exit_code in (0, 1)
+    r = invoke("show", sw)
+    assert r.exit_code == 2 and "sweep directory" in r.output and "point-000" in r.output
+
+
+def test_a_sweep_refused_before_it_runs_still_writes_its_junit_report(tmp_path):
+    from junitparser import Error, JUnitXml
+
+    junit = tmp_path / "reports" / "j.xml"
+    r = invoke("sweep", SWEEP, "--out", tmp_path / "sw", "--junit", junit, "--set",
+               'sweep.keys={"tolerances.1.fit": ["40 H7/k6", "40 H7/zz9"]}')
+    assert r.exit_code == 2 and "sweep point 1" in r.output
+    assert not (tmp_path / "sw").exists()
+    cases = [c for s in JUnitXml.fromfile(str(junit)) for c in s]
+    assert len(cases) == 1 and isinstance(cases[0].result[0], Error)
+    assert "unknown shaft letter" in cases[0].result[0].message

@@ -35,11 +35,23 @@ def _plt():
 
 
 def plot_results(results_dir: str | Path, out_dir: str | Path | None = None) -> list[Path]:
-    """Write the figures of a run or sweep directory; returns the PNG paths.
+    """Write the figures of a run or sweep directory; returns the PNG paths. Figures
+    written into the results directory itself join its manifest (so the next run into
+    it knows them as screwerr's).
 
     A run.json or sweep.json without a key the figures need (an old or hand-edited
     file), or a results file that is missing, raises InputError naming the directory
     and the key or file."""
+    from screwerr.results.transaction import add_files
+
+    d = Path(results_dir)
+    paths = _plot(d, out_dir)
+    if Path(out_dir or d).resolve() == d.resolve():
+        add_files(d, paths)
+    return paths
+
+
+def _plot(results_dir: Path, out_dir: str | Path | None) -> list[Path]:
     from screwerr.errors import InputError
     from screwerr.results.writers import read_run
 

@@ -82,6 +82,10 @@ def support(A, c, half, Bs, pose, u) -> np.ndarray:
     return h
 
 
+# poses whose worst case is searched at once (memory: the patches of these poses, each
+# with its columns gathered, stay a few hundred MB whatever the trajectory's length)
+POSE_CHUNK = 64
+
 _FACES = np.array([[0, 1, 2], [1, 2, 0], [2, 0, 1]])      # face normal axis, in-plane axes
 
 
@@ -181,7 +185,12 @@ def worst_case(prop, sources, rtol: float = 1e-9) -> dict:
         J3 = np.ascontiguousarray(J[:, rows, :])
         c = J3 @ reg["centre"]
         Bs = [r * J3[:, :, list(cols)] for cols, r in reg["discs"]]
-        res = max_norm(J3, c, reg["half"], Bs, rtol=rtol)
+        res = {"value": np.empty(P), "upper": np.empty(P), "u": np.empty((P, 3))}
+        for k0 in range(0, P, POSE_CHUNK):           # the patches of a few poses at once
+            sl = slice(k0, min(P, k0 + POSE_CHUNK))
+            part = max_norm(J3[sl], c[sl], reg["half"], [B[sl] for B in Bs], rtol=rtol)
+            for key in res:
+                res[key][sl] = part[key]
         out[f"{name}_wc"] = res["value"]
         out[f"{name}_wc_upper"] = res["upper"]
         delta = extreme_delta(J3, reg, res["u"])

@@ -118,12 +118,15 @@ def _written_by_old_screwerr(rel: str) -> bool:
     return name.endswith((".parquet", ".csv", ".json", ".xlsx", ".png"))
 
 
-def check_target(target: Path) -> None:
+def check_target(target: str | os.PathLike) -> None:
     """Refuse an output path that must not be used (see the module docstring)."""
-    text = str(target)
+    text = os.fspath(target)
+    target = Path(target)
     if text.strip() == "":
-        raise OutputError("the output directory is an empty path; expected a directory "
-                          "such as results/NAME (--out or output.dir)")
+        raise OutputError(f"the output directory {text!r} is an empty or blank path; "
+                          "expected a directory such as results/NAME (--out, output.dir "
+                          "or the config's name:)")
+    _check_name(target)
     resolved = target.expanduser().resolve()
     special = {Path(resolved.anchor): "the root directory", Path.home().resolve():
                "the home directory"}
@@ -136,6 +139,12 @@ def check_target(target: Path) -> None:
     if resolved.exists() and not resolved.is_dir():
         raise OutputError(f"the output directory '{text}' exists and is not a directory; "
                           "expected a directory (or a path that does not exist yet)")
+    for above in resolved.parents:
+        if read_manifest(above) is not None:
+            raise OutputError(
+                f"the output directory '{text}' lies inside the results directory "
+                f"'{above}' of another run (or sweep), which is one unit that its own run "
+                f"replaces; expected a directory outside it")
     if resolved.is_dir():
         found = read_manifest(resolved)
         entries = [e for e in os.listdir(resolved)]
@@ -153,6 +162,96 @@ def check_target(target: Path) -> None:
                     f"the results directory '{text}' holds files screwerr did not write: "
                     f"{', '.join(foreign[:3])}{more}; a new run replaces the whole "
                     f"directory, so move them elsewhere first (or choose another --out)")
+            changed = changed_files(resolved, found[1])
+            if changed:
+                raise OutputError(
+                    f"the results directory '{text}' holds files changed since screwerr "
+                    f"wrote them: {', '.join(changed[:3])}"
+                    f"{' and more' if len(changed) > 3 else ''} (their size or sha256 is "
+                    f"not the manifest's); a new run would overwrite them, so move them "
+                    f"elsewhere first (or choose another --out)")
+
+
+# files up to this size are checked against their sha256 before a run replaces them;
+# larger ones (clouds of GB) by their size alone
+_HASH_CHECK_BYTES = 64 << 20
+
+
+def changed_files(directory: Path, manifest: dict[str, dict]) -> list[str]:
+    """Files a manifest lists whose size (and, up to 64 MiB, sha256) differs now; a
+    listed file that is missing counts as changed only in :func:`missing_files`."""
+    out = []
+    for rel, entry in manifest.items():
+        p = directory / rel
+        try:
+            size = p.stat().st_size
+        except OSError:
+            continue
+        if size != entry.get("size") or (
+                size <= _HASH_CHECK_BYTES and file_digest(p)["sha256"] != entry.get("sha256")):
+            out.append(rel)
+    return sorted(out)
+
+
+def missing_files(directory: Path) -> list[str]:
+    """Files the manifest of ``directory`` lists that are missing or changed in size."""
+    found = read_manifest(directory)
+    if found is None:
+        return []
+    out = []
+    for rel, entry in found[1].items():
+        p = directory / rel
+        if not p.is_file() or p.stat().st_size != entry.get("size"):
+            out.append(rel)
+    return sorted(out)
+
+
+_NAME_MAX = 200                 # bytes of the last path part (255, less our prefixes)
+_INVISIBLE = {chr(c) for c in (*range(0x200B, 0x2010), *range(0x202A, 0x202F),
+                               *range(0x2066, 0x206A), 0xFEFF)}
+
+
+def _check_name(target: Path) -> None:
+    """Refuse output names that cannot be made (too long) or that would be read wrongly
+    (control characters, bidi and zero-width marks)."""
+    import unicodedata
+
+    text = str(target)
+    bad = [ch for ch in text if unicodedata.category(ch) == "Cc" or ch in _INVISIBLE]
+    if bad:
+        raise OutputError(f"the output directory {text!r} contains control or invisible "
+                          f"characters ({', '.join(f'U+{ord(c):04X}' for c in bad[:3])}); "
+                          f"expected printable text (set --out, output.dir or name:)")
+    if len(os.fsencode(target.name)) > _NAME_MAX:
+        raise OutputError(f"the output directory's name is {len(os.fsencode(target.name))} "
+                          f"bytes long; expected at most {_NAME_MAX} (set a shorter "
+                          f"--out, output.dir or name:)")
+
+
+def add_files(directory: Path, files: list[Path]) -> None:
+    """Add files screwerr wrote into a committed results directory afterwards (the PNGs
+    of ``screwerr plot``) to its manifest, under the directory's lock."""
+    directory = Path(directory).expanduser().resolve()
+    found = read_manifest(directory)
+    if found is None or not files:
+        return
+    name, _ = found
+    rd = ResultsDir(directory)
+    rd._lock()
+    try:
+        from screwerr.results.writers import write_json
+
+        rec = json.loads((directory / name).read_text(encoding="utf-8"))
+        manifest = dict(rec.get("manifest") or {})
+        for f in files:
+            f = Path(f).resolve()
+            manifest[f.relative_to(directory).as_posix()] = file_digest(f)
+        rec["manifest"] = dict(sorted(manifest.items()))
+        rec["files"] = sorted({*rec.get("files", []),
+                               *(k for k in manifest if "/" not in k)} - {name}) + [name]
+        write_json(directory / name, rec)
+    finally:
+        rd._unlock()
 
 
 def _renameat2_exchange():
