@@ -244,13 +244,12 @@ def run(plan: Plan, *, workers: int = 1,
 
     from screwerr.execution import blocks as engine
     from screwerr.products import for_plan
-    from screwerr.results.transaction import ResultsDir, check_target, \
-        environment_error, is_environment_error
+    from screwerr.results.transaction import ResultsDir, environment_error, \
+        is_environment_error
     from screwerr.statistics.streaming import PoseStats
 
     t_start = time.perf_counter()
     started = datetime.now(timezone.utc).isoformat(timespec="seconds")
-    check_target(plan.out_dir)                  # refused paths: exit 2 before anything
     check_resources(plan, workers)
     products = []
     try:

@@ -171,8 +171,7 @@ def run_sweep(base, points, out_root: Path, *, workers: int = 1, progress=None,
         units = units_from_columns(df.columns, overrides={
             **{k: "as the swept key" for k in base.sweep.keys},
             **{f"check{j}_value": unit_of_column(c.column) for j, c in
-               enumerate(base.checks)},
-            "status": "1", "exit_code": "1", "error": "1"})
+               enumerate(base.checks)}})
         write_parquet(rd.stage / "sweep.parquet", df, units=units,
                       config_hash=base.config_hash, extra_meta={"checks": check_texts})
         write_csv(rd.stage / "sweep.csv", df)

@@ -39,9 +39,9 @@ from pathlib import Path
 from typing import Any
 
 from screwerr.errors import InputError
+from screwerr.results.writers import _TEMP_RE, _fsync_dir   # the atomic writers' own
 
 MANIFEST_FILES = ("run.json", "sweep.json")
-_TEMP_RE = re.compile(r"^\..+\.[0-9a-f]{12}\.tmp$")     # the atomic writers' temp files
 _STAGING = ".staging-"
 _OLD = ".old-"
 
@@ -118,8 +118,9 @@ def _written_by_old_screwerr(rel: str) -> bool:
     return name.endswith((".parquet", ".csv", ".json", ".xlsx", ".png"))
 
 
-def check_target(target: str | os.PathLike) -> None:
-    """Refuse an output path that must not be used (see the module docstring)."""
+def check_target(target: str | os.PathLike, *, contents: bool = True) -> None:
+    """Refuse an output path that must not be used (see the module docstring);
+    ``contents=False`` checks the path alone, not the files of an existing directory."""
     text = os.fspath(target)
     target = Path(target)
     if text.strip() == "":
@@ -145,7 +146,7 @@ def check_target(target: str | os.PathLike) -> None:
                 f"the output directory '{text}' lies inside the results directory "
                 f"'{above}' of another run (or sweep), which is one unit that its own run "
                 f"replaces; expected a directory outside it")
-    if resolved.is_dir():
+    if contents and resolved.is_dir():
         found = read_manifest(resolved)
         entries = [e for e in os.listdir(resolved)]
         if found is None and entries:
@@ -278,15 +279,6 @@ def _renameat2_exchange():
 _EXCHANGE = _renameat2_exchange()
 
 
-def _fsync_dir(directory: Path) -> None:
-    with contextlib.suppress(OSError):
-        fd = os.open(directory, os.O_RDONLY)
-        try:
-            os.fsync(fd)
-        finally:
-            os.close(fd)
-
-
 class ResultsDir:
     """A locked, staged results directory (see the module docstring).
 
@@ -305,7 +297,7 @@ class ResultsDir:
     @classmethod
     def open(cls, target: str | os.PathLike) -> "ResultsDir":
         target = Path(target)
-        check_target(target)
+        check_target(target, contents=False)     # before anything is made
         # a symlinked directory: stage beside (and swap) the directory it points to
         target = target.expanduser().resolve()
         rd = cls(target)
@@ -315,7 +307,7 @@ class ResultsDir:
             raise environment_error(exc, rd.parent) from None
         rd._lock()
         try:
-            check_target(target)                 # again, under the lock
+            check_target(target)                 # whole, under the lock
             rd._recover()
             rd.stage = rd.parent / f"{_hidden(target, _STAGING)}{secrets.token_hex(6)}"
             rd.stage.mkdir()
