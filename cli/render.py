@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import numpy as np
-
 import math
 import sys
 
@@ -42,7 +40,9 @@ COLUMN_LABELS = {
 def fmt(v) -> str:
     if v is None or (isinstance(v, float) and math.isnan(v)):
         return "-"
-    if isinstance(v, bool) or not isinstance(v, (int, float, np.integer, np.floating)):
+    np = sys.modules.get("numpy")                  # not loaded: v is no numpy scalar
+    kinds = (int, float) if np is None else (int, float, np.integer, np.floating)
+    if isinstance(v, bool) or not isinstance(v, kinds):
         return escape(str(v))                        # a hand-edited run.json
     return f"{v:.4g}"
 
@@ -379,6 +379,14 @@ def _run_summary(rec: _Rec, out_dir: str | None, emit) -> None:
     checks(rec.get("checks", []), emit=emit)
     if out_dir:
         emit(f"results in {escape(str(out_dir))}")
+    if rec._v.get("cloud_url"):
+        emit(f"error cloud in {escape(str(rec._v['cloud_url']))} (cloud.parquet/, "
+             f"samples.parquet/: {rec._v.get('cloud_partitions')} parts each)")
+    ex = rec._v.get("execution")
+    if isinstance(ex, dict) and ex.get("tasks"):
+        emit(f"ran on the Dask cluster at {escape(str(ex.get('scheduler')))}: "
+             f"{ex.get('tasks')} tasks on {ex.get('workers_used')} of "
+             f"{ex.get('cluster_workers')} workers")
 
 
 def contributors(contrib: dict | None, top: int = 5, emit=None) -> None:
@@ -536,6 +544,8 @@ def _parallel_mechanism(plan) -> None:
     out.print(f"exact model: {prop.solver} Newton solver, steps to "
               f"{prop.tolerance_mm:g} mm", style="dim")
     if len(prop.q_act):
+        import numpy as np
+
         units = ["deg" if jt == "R" else "mm" for jt in mech.actuator_types]
         lo = [np.degrees(v) if u == "deg" else v for v, u in
               zip(prop.q_act.min(axis=0), units)]

@@ -23,7 +23,9 @@ with the spread in ``bench.json``: the machine is a shared VM whose speed drifts
 10–30 % between seconds.  Prints sample-poses/s and the ratio to the baseline, and
 writes ``bench.json`` and
 ``bench.md`` into the output directory.  ``--only serial`` or ``--only delta`` runs one
-part.
+part.  ``--only limbs`` runs every shipped limb mechanism (3-RUPU, gearshift,
+Gough–Stewart, generic Hexa, the seed-003 Delta from ``configs/``) beside the numpy
+Newton solver as its same-run baseline (``bench-limbs.json``, ``bench-limbs.md``).
 """
 
 from __future__ import annotations
@@ -227,6 +229,113 @@ def _delta_rows(tmp: Path, sizes, workers: int, repeats: int) -> tuple[list[dict
     return rows, info
 
 
+# -- limb mechanisms (issue 11) ---------------------------------------------------------
+LIMB_CONFIGS = ("rupu", "gearshift", "gough-stewart", "hexa-generic", "delta-seed003")
+
+
+def _with_solver(plan, solver: str):
+    """``plan`` with its parallel propagator rebuilt for ``solver`` (``numpy``: the numpy
+    Newton solver, the baseline; ``generic``: the compiled limb solver)."""
+    from screwerr.propagation.closure import ParallelPropagator
+
+    prop = plan.propagator
+    plan.propagator = ParallelPropagator(prop.mech, plan.sources, prop.X, solver=solver)
+    return plan
+
+
+def _limb_rows(tmp: Path, name: str, args) -> tuple[list[dict], dict]:
+    """One shipped limb mechanism (``configs/<name>.yaml``, its own trajectory and
+    tolerances): the numpy Newton solver (baseline, about 2e4 sample-poses), the exact
+    model (the solver the run picks; for distance-limb mechanisms the compiled generic
+    limb solver too) and the first-order model, with and without statistics."""
+    from screwerr.config import load_config
+    from screwerr.study import prepare
+
+    path = Path(__file__).resolve().parents[1] / "configs" / f"{name}.yaml"
+    cfg = load_config(path)                 # read in place: its data files are beside it
+
+    def plan_of(samples: int, model: str):
+        return prepare(cfg, samples=samples, model=model,
+                       out=tmp / f"out-{name}-{model}-{samples}")
+
+    probe = plan_of(4, "exact")
+    prop = probe.propagator
+    P = prop.n_poses
+    info = {"poses": P, "error_parameters": len(probe.params), "virtual_screws": prop.m,
+            "solver": prop.solver, "limbs": len(prop.mech.limbs)}
+    n_exact = 10**5 if args.quick else 10**6
+    n_lin = 10**6 if args.quick else 10**7
+    w = args.workers
+
+    def plan_for(sp: int, model: str, solver: str | None = None):
+        plan = plan_of(max(1, sp // P), model)
+        return _with_solver(plan, solver) if solver else plan
+
+    base = plan_for(20_000, "exact", "numpy")
+    _pipeline(plan_for(4 * P, "exact", "numpy"), w)
+    rows = [_row("numpy Newton solver (baseline)", base.samples * P,
+                 _timed(lambda: _pipeline(base, w), min(args.repeats, 3)))]
+    solvers = [None] + (["generic"] if prop.solver != "generic" else [])
+    for solver in solvers:
+        plan = plan_for(n_exact, "exact", solver)
+        _pipeline(plan_for(2048 * P, "exact", solver), w)        # compile, warm caches
+        label = "exact" if solver is None else "exact, generic limb solver"
+        rows.append(_row(f"{label} ({plan.propagator.solver})", plan.samples * P,
+                         _timed(lambda: _pipeline(plan, w), args.repeats)))
+        if solver is None:
+            rows.append(_row("exact, no statistics", plan.samples * P,
+                             _timed(lambda: _pipeline(plan, w, with_stats=False),
+                                    args.repeats)))
+    plan = plan_for(n_lin, "linear")
+    _pipeline(plan_for(2048 * P, "linear"), w)
+    rows.append(_row("linear", plan.samples * P, _timed(lambda: _pipeline(plan, w),
+                                                        args.repeats)))
+    rows.append(_row("linear, no statistics", plan.samples * P,
+                     _timed(lambda: _pipeline(plan, w, with_stats=False), args.repeats)))
+    for r in rows:
+        r["ratio_to_baseline"] = r["rate"] / rows[0]["rate"]
+    return rows, info
+
+
+def limbs_main(args) -> int:
+    """``--only limbs``: every shipped limb mechanism (:data:`LIMB_CONFIGS`), each beside
+    its numpy-solver baseline measured in the same run; writes ``bench-limbs.json`` and
+    ``bench-limbs.md`` into ``--out``."""
+    from screwerr.study import versions
+
+    names = args.mechanisms or LIMB_CONFIGS
+    report = {"workers": args.workers, "cpus": os.cpu_count(),
+              "machine": platform.processor() or platform.machine(),
+              "versions": versions(), "date": time.strftime("%Y-%m-%d"),
+              "repeats": args.repeats, "mechanisms": {}}
+    lines = [f"# screwerr limb-mechanism benchmark ({report['date']}, {args.workers} "
+             f"workers, {os.cpu_count()} CPUs)", "",
+             f"Each row: the median of {args.repeats} timed runs (the baseline of at most 3);"
+             " sampling and per-pose statistics included unless said; float64.", ""]
+    with tempfile.TemporaryDirectory() as td:
+        for name in names:
+            rows, info = _limb_rows(Path(td), name, args)
+            report["mechanisms"][name] = {**info, "results": rows}
+            lines += [f"## configs/{name}.yaml: {info['limbs']} limbs, "
+                      f"{info['error_parameters']} error parameters "
+                      f"({info['virtual_screws']} virtual screws), {info['poses']} poses, "
+                      f"solver {info['solver']}", "",
+                      "| model | sample-poses | seconds | sample-poses/s | ratio to numpy "
+                      "solver | slowest – fastest |", "| --- | ---: | ---: | ---: | ---: | ---: |"]
+            for r in rows:
+                lines.append(f"| {r['model']} | {r['sample_poses']:.0e} | {r['seconds']:.3f}"
+                             f" | {r['rate']:.3g} | {r['ratio_to_baseline']:.3g} | "
+                             f"{r['sample_poses'] / r['seconds_max']:.2g} – "
+                             f"{r['sample_poses'] / r['seconds_min']:.2g} |")
+            lines.append("")
+            print("\n".join(lines[-len(rows) - 5:]), flush=True)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "bench-limbs.json").write_text(json.dumps(report, indent=2))
+    (out / "bench-limbs.md").write_text("\n".join(lines) + "\n")
+    return 0
+
+
 def _memory(tmp: Path, samples: int) -> float:
     """Peak traced memory (MiB) of a full run with the cloud subsampled to 100 samples."""
     from screwerr.study import run
@@ -245,10 +354,17 @@ def main(argv=None) -> int:
     ap.add_argument("--out", default="bench-results", help="directory for bench.json/.md")
     ap.add_argument("--quick", action="store_true", help="1e5 and 1e6 sample-poses only")
     ap.add_argument("--workers", type=int, default=os.cpu_count() or 1)
-    ap.add_argument("--only", choices=("serial", "delta"), default=None)
+    ap.add_argument("--only", choices=("serial", "delta", "distributed", "limbs"),
+                    default=None)
     ap.add_argument("--repeats", type=int, default=5,
                     help="timed runs per row; the median is reported (default 5)")
+    ap.add_argument("--mechanisms", nargs="+", choices=LIMB_CONFIGS, default=None,
+                    help="with --only limbs: these shipped configs only")
     args = ap.parse_args(argv)
+    if args.only == "distributed":
+        return distributed_main(args)
+    if args.only == "limbs":
+        return limbs_main(args)
     from screwerr.propagation import serial_kernels as kernels
     from screwerr.study import versions
 
@@ -328,9 +444,168 @@ def _serial_rows(tmp: Path, sizes, args):
         rows.append(_row(f"{model}, no statistics", sizes[-1],
                          _timed(lambda: _pipeline(plan, args.workers, with_stats=False),
                                 args.repeats)))
+    rows += _serial_parts(tmp, args.repeats)
     mem = {n: _memory(tmp, n) for n in ((2_000, 20_000) if args.quick
                                          else (10_000, 100_000))}
     return rows, n_params, n_screws, mem
+
+
+def _serial_parts(tmp: Path, repeats: int, n_blocks: int = 8) -> list[dict]:
+    """Where a block's time goes (issue 11): one thread, BLAS at one thread, ``n_blocks``
+    different blocks of 1024 samples x 100 poses in turn (so that the statistics see
+    fresh values, as in a run), each part on its own: sampling and screw map, the exact
+    and the first-order model, and the statistics of a block (the fused scan and the
+    histogram counting)."""
+    from threadpoolctl import threadpool_limits
+
+    from screwerr.sampling import blocks as sampling
+    from screwerr.statistics.streaming import PoseStats
+
+    plan = _plan(tmp, n_blocks * 1024, "exact")
+    prop = plan.propagator
+    n, P = plan.block_size, prop.n_poses
+
+    def draw(b):
+        x = sampling.draw(plan.seed, plan.method, b, n, plan.param_table, plan.copula,
+                          block=n)
+        return plan.screw_map(x, np.empty((n, prop.m)))
+
+    deltas = [draw(b) for b in range(n_blocks)]
+    vals = [prop.exact(d) for d in deltas]
+    out = np.empty((n, P, 8))
+    stats = PoseStats(P, plan.columns, n_samples_total=10**7)
+
+    def scan(b):
+        sc = stats.scanner(vals[b], start=0)
+        sc.rows(0, n)
+        sc.close()
+
+    parts = [("part: sampling + screw map", draw),
+             ("part: exact model (factors + chain)", lambda b: prop.exact(deltas[b], out)),
+             ("part: first-order model", lambda b: prop.linear(deltas[b], out)),
+             ("part: statistics of a block (scan + count)", scan)]
+    rows = []
+    with threadpool_limits(1):
+        for name, fn in parts:
+            def run(fn=fn) -> float:
+                t0 = time.perf_counter()
+                for b in range(n_blocks):
+                    fn(b)
+                return time.perf_counter() - t0
+            run()
+            rows.append(_row(f"{name}, 1 thread", n_blocks * n * P, _timed(run, repeats)))
+    return rows
+
+
+# -- distributed (issue 12) -------------------------------------------------------------
+def _dist_pipeline(ex, plan) -> tuple[float, dict]:
+    """The blocks of ``plan`` on the cluster of ``ex`` with the per-pose statistics
+    (merged and folded on this client, as a run does), no files; (seconds, its tasks'
+    figures)."""
+    from screwerr.execution.distributed import stats_params
+    from screwerr.statistics.streaming import PoseStats
+    from screwerr.study import _rounds
+
+    stats = PoseStats(**stats_params(plan))
+    ex.expect(plan, _rounds(plan), None)
+    t0 = time.perf_counter()
+    for summary, _ in ex.blocks(plan, (0, _rounds(plan)[-1][1]), stats, []):
+        stats.fold(summary)
+    stats.result()
+    dt = time.perf_counter() - t0
+    rec = ex.job_record(plan)
+    ex.release(plan)
+    return dt, rec
+
+
+def _task_latency(ex, n: int = 50) -> float:
+    """Median round trip (s) of an empty Dask task from this client: Dask's own cost
+    per task."""
+    ts = []
+    for _ in range(n):
+        t0 = time.perf_counter()
+        ex.client.submit(int, 1, pure=False).result()
+        ts.append(time.perf_counter() - t0)
+    return float(np.median(ts))
+
+
+def distributed_main(args) -> int:
+    """``--only distributed``: a LocalCluster of ``--workers`` worker processes (one
+    thread each) against the in-process run on as many threads, at 1e8 and 1e9
+    sample-poses of the Puma 560 (exact model, statistics included), same run. The
+    cluster's start-up and its workers' kernel loading are measured apart (a cluster
+    is started once for many runs)."""
+    from screwerr.execution.distributed import DaskExecutor
+    from screwerr.study import versions
+
+    sizes = [10**6, 10**7] if args.quick else [10**8, 10**9]
+    rows = []
+    with tempfile.TemporaryDirectory() as td:
+        tmp = Path(td)
+        t0 = time.perf_counter()
+        ex = DaskExecutor("local", args.workers)
+        start_s = time.perf_counter() - t0
+        try:
+            t0 = time.perf_counter()
+            _dist_pipeline(ex, _plan(tmp, 4096, "exact"))       # workers load kernels
+            warm_s = time.perf_counter() - t0
+            _pipeline(_plan(tmp, 4096, "exact"), args.workers)
+            latency = _task_latency(ex)
+            for sp in sizes:
+                plan = _plan(tmp, sp // POSES, "exact")
+                reps = args.repeats if sp <= 10**8 else min(args.repeats, 3)
+                local = _timed(lambda: _pipeline(plan, args.workers), reps)
+                recs = []
+
+                def dist():
+                    dt, rec = _dist_pipeline(ex, plan)
+                    recs.append((dt, rec))
+                    return dt
+                remote = _timed(dist, reps)
+                dt, rec = sorted(recs, key=lambda r: r[0])[len(recs) // 2]
+                busy = args.workers * dt - rec["tasks"] * rec["compute_s_per_task"]
+                rows.append({"sample_poses": sp,
+                             "in_process": _row(f"in-process, {args.workers} threads",
+                                                sp, local),
+                             "cluster": _row(f"LocalCluster, {args.workers} workers",
+                                             sp, remote),
+                             "ratio": local["seconds"] / remote["seconds"],
+                             "tasks": rec["tasks"],
+                             "blocks_per_task": rec["blocks_per_task"],
+                             "bytes_per_task": rec["bytes_per_task"],
+                             "compute_s_per_task": rec["compute_s_per_task"],
+                             "client_merge_s_per_task": rec["client_merge_s_per_task"],
+                             "overhead_s_per_task": busy / max(rec["tasks"], 1)})
+        finally:
+            ex.close()
+    report = {"workers": args.workers, "cpus": os.cpu_count(), "poses": POSES,
+              "cluster_start_s": start_s, "cluster_warm_up_s": warm_s,
+              "empty_task_round_trip_s": latency, "results": rows,
+              "versions": versions(), "date": time.strftime("%Y-%m-%d")}
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "bench-distributed.json").write_text(json.dumps(report, indent=2))
+    lines = [f"# screwerr on a Dask LocalCluster ({report['date']}, {args.workers} "
+             f"workers, {os.cpu_count()} CPUs)", "",
+             f"Puma 560, {POSES} poses, exact model, sampling and per-pose statistics "
+             f"included; medians (bench-distributed.json has the spread). Cluster start "
+             f"{start_s:.2f} s, first task per worker (kernels loaded) {warm_s:.2f} s, "
+             f"an empty task's round trip {latency * 1e3:.2f} ms: not in the rows.", "",
+             "| sample-poses | in-process s | cluster s | cluster / in-process throughput "
+             "| tasks | blocks/task | bytes/task | compute s/task | client merge s/task "
+             "| overhead s/task |",
+             "| ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |"]
+    for r in rows:
+        lines.append(f"| {r['sample_poses']:.0e} | {r['in_process']['seconds']:.2f} | "
+                     f"{r['cluster']['seconds']:.2f} | {r['ratio']:.3f} | {r['tasks']} | "
+                     f"{r['blocks_per_task']} | {r['bytes_per_task']:.3g} | "
+                     f"{r['compute_s_per_task']:.3f} | "
+                     f"{r['client_merge_s_per_task']:.4f} | "
+                     f"{r['overhead_s_per_task']:.4f} |")
+    text = "\n".join(lines) + "\n"
+    (out / "bench-distributed.md").write_text(text)
+    print(text)
+    return 0
 
 
 if __name__ == "__main__":

@@ -15,3 +15,14 @@ def test_quick_benchmark_writes_figures(tmp_path):
     assert {"python loop (baseline)", "exact", "linear"} <= models
     assert all(r["rate"] > 0 for r in rep["results"])
     assert (tmp_path / "bench.md").read_text().startswith("# screwerr benchmark")
+
+
+@pytest.mark.slow
+def test_distributed_benchmark_writes_figures(tmp_path):
+    assert bench.main(["--only", "distributed", "--quick", "--repeats", "1", "--workers",
+                       "2", "--out", str(tmp_path)]) == 0
+    rep = json.loads((tmp_path / "bench-distributed.json").read_text())
+    assert len(rep["results"]) == 2 and rep["empty_task_round_trip_s"] > 0
+    for r in rep["results"]:
+        assert r["cluster"]["rate"] > 0 and r["in_process"]["rate"] > 0
+        assert r["bytes_per_task"] > 0 and r["tasks"] >= 1

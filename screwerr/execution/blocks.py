@@ -87,14 +87,14 @@ def _linear_rows_scanned(delta, A, T, B, G, vals, chunk, args):  # pragma: no co
 
 
 @njit(cache=True, nogil=True)
-def _exact_rows_scanned(delta, W, tw, consts, prog, F, cqT, sqT, qvT, jtype, R0, p0, vals,
-                        chunk, args):  # pragma: no cover
+def _exact_rows_scanned(delta, W, tw, consts, prog, F, nom, jtype, R0, p0, vals, chunk,
+                        args):  # pragma: no cover
     """:func:`kernels.exact_rows`, each chunk scanned into the statistics while in
     cache."""
     kernels.exact_factors(delta, W, tw, consts, prog, F)
     for i0 in range(0, vals.shape[0], chunk):
         i1 = min(vals.shape[0], i0 + chunk)
-        kernels.serial_exact(F[i0:i1], cqT, sqT, qvT, jtype, R0, p0, vals[i0:i1])
+        kernels.serial_exact(F[i0:i1], nom, jtype, R0, p0, vals[i0:i1])
         scan_rows(args, i0, i1)
 
 
@@ -132,31 +132,162 @@ def warm_up(plan) -> float:
     statistics of the quantile mode the run's :class:`PoseStats` takes: exact when
     ``samples x poses`` is small, histograms above), the ISO 9283 statistics of nested
     sampling (their own mode, whole blocks scanned) and the exact model on one row (the
-    worst case of every run calls it)."""
+    worst case of every run calls it).
+
+    Where the statistics kernels are to compile and there are two CPUs or more, a helper
+    process compiles them into numba's cache (:func:`_compile_stats`) while this one
+    compiles the model and the sampling; this process then loads them. The helper is
+    only an accelerator: whatever it did not cache (it failed, or caching is off) is
+    compiled here as before."""
     from screwerr.statistics.streaming import PoseStats
 
     t0 = time.perf_counter()
     prop = plan.propagator
     P, C = prop.n_poses, len(plan.columns)
     n = max(1, min(plan.samples, 4))
+    modes = _stats_modes(plan)
+    helper = _StatsHelper.start(plan, P, C, n, modes)
+    try:
+        if helper is None and prop.m:
+            prop.exact(np.zeros((1, prop.m)))       # the worst case's exact model
+        if helper is not None and plan.params:      # sampling and screw map meanwhile
+            x = sampling.draw(plan.seed, plan.method, 0, n, plan.param_table, plan.copula,
+                              block=plan.block_size)
+            plan.screw_map(x, prop.scratch("delta", (n, prop.m)))
 
-    def stats(exact: bool) -> PoseStats:
-        return PoseStats(P, plan.columns, n_samples_total=n,
-                         exact_limit=10**18 if exact else -1)
+        def stats(exact: bool) -> PoseStats:
+            return PoseStats(P, plan.columns, n_samples_total=n,
+                             exact_limit=10**18 if exact else -1)
 
-    st = stats(_exact_quantiles(plan.samples, P))
-    buf = np.empty((n, P, C))
-    scan = st.scanner(buf, start=0)                 # the engine's scanned block
-    _x, vals = compute_block(plan, 0, 0, n, buf, scan=scan)
-    st.fold(scan.close())
-    st.result()
-    if plan.nested is not None:                     # ISO 9283: PoseStats.scan of blocks
-        iso = stats(_exact_quantiles(plan.nested[0], P))
-        iso.update(vals)
-        iso.result()
-    if prop.m:
-        prop.exact(np.zeros((1, prop.m)))           # the worst case's exact model
+        st = stats(modes[0])
+        buf = np.empty((n, P, C))
+        if helper is not None:
+            helper.wait_for("scan")                 # its _hist_scan, linked below
+        scan = st.scanner(buf, start=0)             # the engine's scanned block
+        _x, vals = compute_block(plan, 0, 0, n, buf, scan=scan)
+        if helper is not None:
+            helper.wait_for("done")
+        st.fold(scan.close())
+        st.result()
+        if plan.nested is not None:                 # ISO 9283: PoseStats.scan of blocks
+            iso = stats(modes[-1])
+            iso.update(vals)
+            iso.result()
+        if helper is not None and prop.m:
+            prop.exact(np.zeros((1, prop.m)))       # (the helper cached a serial one)
+    except BaseException:                           # Ctrl-C, SIGTERM, a failure
+        if helper is not None:
+            helper.close(kill=True)
+        raise
+    if helper is not None:
+        helper.close()
     return time.perf_counter() - t0
+
+
+def _stats_modes(plan) -> tuple[bool, ...]:
+    """The quantile modes (exact or not) of the run's statistics, then of the ISO 9283
+    statistics of nested sampling (where there are)."""
+    P = plan.propagator.n_poses
+    modes = (_exact_quantiles(plan.samples, P),)
+    if plan.nested is not None:
+        modes += (_exact_quantiles(plan.nested[0], P),)
+    return modes
+
+
+class _StatsHelper:
+    """A process that compiles the statistics kernels of a warm-up into numba's cache
+    (``python -c ... _compile_stats``): it prints ``scan`` once the scan kernels are
+    cached, ``done`` at the end."""
+
+    TIMEOUT_S = 120.0
+
+    def __init__(self, proc) -> None:
+        self.proc = proc
+        self.seen: set[str] = set()
+
+    @classmethod
+    def start(cls, plan, P: int, C: int, n: int, modes) -> _StatsHelper | None:
+        import os
+        import subprocess
+        import sys
+
+        from screwerr.statistics import streaming as st
+
+        if (os.cpu_count() or 1) < 2 or os.environ.get("NUMBA_DISABLE_JIT", "0") != "0":
+            return None
+        mine = [k for k in plan_kernels(plan)
+                if getattr(k, "py_func", k).__module__ == st.__name__]
+        if not mine or all(_cached(k) for k in mine):
+            return None
+        # the worst case's serial exact model, where the engine's block does not call it
+        serial = int(bool(plan.propagator.m) and not plan.parallel and not modes[0]
+                     and plan.model in ("exact", "linear"))
+        spec = ",".join(str(v) for v in (P, C, n, serial, *map(int, modes)))
+        try:
+            proc = subprocess.Popen(
+                [sys.executable, "-c", "import sys; from screwerr.execution.blocks import "
+                 "_compile_stats; _compile_stats(sys.argv[1])", spec],
+                stdin=subprocess.DEVNULL, stdout=subprocess.PIPE,
+                stderr=subprocess.DEVNULL, text=True)
+        except OSError:                              # pragma: no cover - no subprocess
+            return None
+        return cls(proc)
+
+    def wait_for(self, what: str) -> None:
+        """Until the helper said ``what`` (or ended)."""
+        while what not in self.seen and "done" not in self.seen:
+            line = self.proc.stdout.readline()
+            if not line:                             # ended (or failed): go on alone
+                self.seen.add("done")
+                return
+            self.seen.add(line.strip())
+
+    def close(self, kill: bool = False) -> None:
+        import subprocess
+
+        try:
+            if kill:
+                self.proc.kill()
+            self.proc.wait(timeout=self.TIMEOUT_S)
+        except subprocess.TimeoutExpired:            # pragma: no cover - stuck helper
+            self.proc.kill()
+            self.proc.wait()
+        finally:
+            self.proc.stdout.close()
+
+
+def _compile_stats(spec: str) -> None:
+    """The helper process of :func:`warm_up`: ``spec`` is ``P,C,n,serial,mode...`` (1 for
+    exact quantiles); the statistics of each mode on a block of ``n`` samples, as the
+    warm-up makes them, scanned (``scan`` printed), folded and finished; then, for a
+    serial chain, the exact model outside the engine's block (the worst case's,
+    :func:`kernels.exact_rows`, on arrays of the same types); ``done`` at the end."""
+    from screwerr.statistics.streaming import PoseStats
+
+    P, C, n, serial, *modes = (int(v) for v in spec.split(","))
+    cols = [f"c{j}" for j in range(C)]
+    block = np.zeros((n, P, C))
+    made = []
+    for exact in modes:
+        st = PoseStats(P, cols, n_samples_total=n, exact_limit=10**18 if exact else -1)
+        sc = st.scanner(block, start=0)
+        sc.rows(0, n)
+        made.append((st, sc))
+    print("scan", flush=True)
+    for st, sc in made:
+        st.fold(sc.close())
+        st.result()
+    if serial:
+        F = np.zeros((1, 2, 3, 4))
+        F[:, :, :3, :3] = np.eye(3)
+        R0, p0 = np.eye(3)[None], np.zeros((1, 3))
+        nom = kernels.nominal_tiles(np.ones((1, 1)), np.zeros((1, 1)), np.zeros((1, 1)), R0,
+                                    p0)
+        kernels.exact_rows(np.zeros((1, 1)), np.zeros((1, 6)), np.zeros((1, 6)),
+                           np.zeros((1, 3, 4)), np.zeros((1, 3), np.int64), F, nom,
+                           np.zeros(1, np.int8), R0, p0, np.empty((1, 1, kernels.N_OUT)),
+                           kernels.CHUNK)
+    print("done", flush=True)
 
 
 def needs_compile(plan) -> bool:
@@ -170,13 +301,20 @@ def needs_compile(plan) -> bool:
 
 def compile_estimate_s(plan) -> float:
     """A rough figure (s) for what compiling the kernels of a run of ``plan`` takes:
-    about 20 s where the histogram statistics (most of it) are to compile, else about
-    10 s (measured for the shipped configs, one core of a 2-core VM: 16-26 s and 7-13
-    s)."""
+    where the histogram statistics are to compile (most of it), about 8 s with the
+    helper process of :func:`warm_up` (two CPUs or more) and 15 s without; else about 5
+    and 8 s (measured 2026-12-16 for the shipped configs, fresh numba cache, on the
+    2-core VM with another user's tests running: Puma 7.3-7.5 s, UR5 repeatability 5.5
+    s; one CPU about twice as long)."""
+    import os
+
     from screwerr.statistics import streaming as st
 
+    two = (os.cpu_count() or 1) >= 2
     hist = (st._hist_scan, st._hist_fit_count, st._order_stats, st._merge_counts)
-    return 20.0 if any(k in hist and not _cached(k) for k in plan_kernels(plan)) else 10.0
+    if any(k in hist and not _cached(k) for k in plan_kernels(plan)):
+        return 8.0 if two else 15.0
+    return 5.0 if two else 8.0
 
 
 def plan_kernels(plan) -> list:
@@ -189,22 +327,25 @@ def plan_kernels(plan) -> list:
     false."""
     from screwerr.statistics import streaming as st
 
-    P = plan.propagator.n_poses
-    exact_stats = _exact_quantiles(plan.samples, P)
-    modes = {exact_stats}
-    if plan.nested is not None:
-        modes.add(_exact_quantiles(plan.nested[0], P))
+    modes = _stats_modes(plan)
+    exact_stats = modes[0]
+    m = plan.propagator.m
+    # the engine's block scans its chunks in one compiled call with the model (the
+    # serial exact and every first-order model): _hist_scan is compiled into that call;
+    # any other block, and the ISO 9283 statistics, call it themselves
+    fused_scan = bool(m) and (plan.model == "linear" or (plan.model == "exact"
+                                                           and not plan.parallel))
     out = [st._fold_block]
-    for exact in sorted(modes):
+    for exact in sorted(set(modes)):
+        own_scan = not fused_scan or (len(modes) > 1 and modes[1] == exact)
         out += ([st._local_shift, st._block_sums] if exact else
-                [st._hist_scan, st._hist_fit_count, st._final_grid, st._merge_counts,
-                 st._order_stats])
+                [st._hist_scan] * own_scan + [st._hist_fit_count, st._final_grid,
+                                              st._merge_counts, st._order_stats])
     if plan.params:
         fused = plan.method == "random" and not plan.copula.groups
         out.append(sampling._random_ppf if fused else sampling._ppf_table)
         if plan.nested is not None and fused and any(p.vary == "unit" for p in plan.params):
             out.append(sampling._ppf_table)          # the units' own parameters
-    m = plan.propagator.m
     if not plan.parallel and m:
         out.append(kernels.exact_rows)               # exact model (the worst case's too)
         if plan.model == "exact" and not exact_stats:
@@ -213,6 +354,12 @@ def plan_kernels(plan) -> list:
             out.append(kernels.linear_rows if exact_stats else _linear_rows_scanned)
         if plan.model == "both":
             out.append(kernels.linear_rows)
+    solver = getattr(plan.propagator, "solver", "") if plan.parallel and m else ""
+    if solver in ("generic", "distance"):
+        from screwerr.propagation import closure_kernels
+
+        out += ([kernels.assemble_factors, closure_kernels.limb_chord]   # limb closures
+                if solver == "generic" else [closure_kernels.distance_chord])
     return out
 
 

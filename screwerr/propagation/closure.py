@@ -9,8 +9,11 @@ model of parallel mechanisms (MODEL.md 2.2 and 4).
   Jacobian loses rank is *singular*: both raise :class:`PoseError`.
 - **Exact**: actuators held at the commands, perturbed geometry, the platform pose
   solved by Newton's method started at the nominal pose: the compiled distance kernel
-  (:mod:`.kernels_parallel`) when every limb is a distance limb and there are six, the
-  generic solver (all limbs' passive joints and the platform, minimum-norm steps) otherwise.
+  (:mod:`.closure_kernels`) when every limb is a distance limb and there are six, the
+  compiled generic limb solver (``closure_kernels.limb_chord``: all limbs' passive joints
+  and the platform, chord steps with the nominal pose's minimum-norm inverse Jacobian,
+  started at the first-order solution) otherwise; sample-poses it gives up on go to the
+  numpy Newton solver (``solver="numpy"``: the reference, minimum-norm Newton steps).
   Samples that do not converge get NaN errors and ``converged = False``.
 - **First order**: the implicit function theorem on the same closures,
   ``[-I  S] (dx, dq) = -V delta`` per limb, ``S`` the passive joint screws and ``V``
@@ -294,6 +297,11 @@ class ParallelPropagator(Propagator):
         self.forms = mech.distance_forms()
         if solver == "auto":
             solver = "distance" if self.forms is not None and len(mech.limbs) == 6 else "generic"
+        if solver not in ("distance", "generic", "numpy"):
+            raise ValueError(f"solver {solver!r}: one of auto, distance, generic, numpy")
+        # distance: the distance kernel (six distance limbs); generic: the compiled limb
+        # solver (closure_kernels.limb_chord), any limbs; numpy: the numpy Newton solver
+        # (the reference and the benchmark's baseline)
         self.solver = solver
         self.method = method          # distance kernel: "chord" (then Newton) | "newton"
         self._local = threading.local()
@@ -301,6 +309,8 @@ class ParallelPropagator(Propagator):
         self._check_singular()
         if solver == "distance":
             self._prepare_distance()
+        elif solver == "generic":
+            self._prepare_limbs()
 
     @property
     def n_poses(self) -> int:
@@ -445,6 +455,8 @@ class ParallelPropagator(Propagator):
             converged = np.empty((S, self.n_poses), dtype=bool)
         if self.solver == "distance":
             self._exact_distance(delta, out, converged)
+        elif self.solver == "generic":
+            self._exact_limbs(delta, out, converged)
         else:
             self._exact_generic(delta, out, converged)
         return out
@@ -458,16 +470,26 @@ class ParallelPropagator(Propagator):
         return out, conv
 
     def _exact_generic(self, delta, out, converged, tol=GENERIC_TOL_MM, max_iter=MAX_ITER,
-                       chunk=2048):
+                       chunk=2048, pairs=None):
+        """The numpy Newton solver (minimum-norm steps on the full closures), on every
+        sample-pose of delta (S, m) or on ``pairs`` (sample indexes, pose indexes) only:
+        the reference of the compiled solvers and their fallback."""
         mech, P = self.mech, self.n_poses
         S = delta.shape[0]
-        Fs = self.factors(delta)
         rows = self._rows
         L = len(mech.limbs)
         drow, dc = self._unknown_scales()
-        sidx, pidx = np.divmod(np.arange(S * P), P)
-        for b0 in range(0, S * P, chunk):
+        if pairs is None:
+            Fs = self.factors(delta)
+            sidx, pidx = np.divmod(np.arange(S * P), P)
+            fidx = sidx
+        else:
+            sidx, pidx = (np.asarray(a, dtype=np.int64) for a in pairs)
+            used, fidx = np.unique(sidx, return_inverse=True)
+            Fs = self.factors(delta[used])
+        for b0 in range(0, sidx.size, chunk):
             si, pi = sidx[b0:b0 + chunk], pidx[b0:b0 + chunk]
+            fi = fidx[b0:b0 + chunk]
             B = si.size
             X = self.X[pi].copy()
             qs = [self.q_nom[i][pi].copy() for i in range(L)]
@@ -478,7 +500,7 @@ class ParallelPropagator(Propagator):
                 r = np.empty((B, rows * L))
                 scrs = []
                 for i, limb in enumerate(mech.limbs):
-                    T, scr = limb_state(limb.chain, qs[i], Fs[i][si])
+                    T, scr = limb_state(limb.chain, qs[i], Fs[i][fi])
                     r[:, rows * i:rows * (i + 1)] = closure_residual(T, X, mech.spherical)
                     scrs.append(scr)
                 A = self._closure_system(scrs)
@@ -518,6 +540,110 @@ class ParallelPropagator(Propagator):
             out[si, pi] = vals
             converged[si, pi] = ok
 
+    # -- the compiled limb solver ----------------------------------------------------------
+    def _prepare_limbs(self) -> None:
+        """The tables of :func:`kernels_parallel.limb_chord`, built once: one factor
+        program for all limbs (their factors side by side), the joints' nominal cos, sin
+        and values along the pose axis, and per pose the chord matrix ``Y0`` (the
+        minimum-norm inverse of the closure Jacobian at the nominal pose) and the start
+        ``W0 = -Y0 V`` (the first-order solution per unit screw), both pose axis last."""
+        mech, P, rows, m = self.mech, self.n_poses, self._rows, self.m
+        L = len(mech.limbs)
+        consts, progs, Ws = [], [], []
+        lfo, lnj, ljo, kpre, jtype, junk, utype = [], [], [], [], [], [], [0] * rows
+        nf = nj = n_ins = 0
+        for limb, fp, cols in zip(mech.limbs, self.programs, self.limb_cols):
+            n = limb.chain.n_joints
+            lfo.append(nf)
+            lnj.append(n)
+            ljo.append(nj)
+            kpre.append(min(list(limb.passive) + [n]))     # joints held before the first free
+            for k, t in enumerate(limb.chain.joint_types):
+                jtype.append(0 if t == "R" else 1)
+                if k in limb.actuated:
+                    junk.append(-1)
+                else:
+                    junk.append(len(utype))
+                    utype.append(1 if t == "R" else 2)
+            pr = fp._prog.copy()
+            pr[:, 0] += nf
+            pr[:, 2] += np.where(pr[:, 1] == 0, len(consts), n_ins)
+            progs.append(pr)
+            consts.extend(fp._consts)
+            W = np.zeros((m, fp._W.shape[1]))
+            np.add.at(W, cols, fp._W)                # a column twice on a limb: summed
+            Ws.append(W)
+            n_ins += fp._n_inserts
+            nf += n + 1
+            nj += n
+        # the closure Jacobian at the nominal poses for the kernel's unknowns: platform
+        # (dphi, dp) with X = (exp(dphi) Q0, p0 + dp), residuals (rotation, end point at
+        # the platform origin): joint and error screws carried to the platform origin
+        A, V, drow, dc = self._closure_matrices()
+        A, V = A.copy(), V.copy()
+        if rows == 6:
+            p0 = self.X[:, None, :3, 3]
+            for i in range(L):
+                r = slice(6 * i, 6 * i + 3)
+                t = slice(6 * i + 3, 6 * i + 6)
+                A[:, t, :] += np.cross(A[:, r, :], p0, axisa=1, axisb=2, axisc=1)
+                V[:, t, :] += np.cross(V[:, r, :], p0, axisa=1, axisb=2, axisc=1)
+        for i in range(L):
+            A[:, rows * i:rows * (i + 1), :rows] = -np.eye(rows)
+        As = drow[None, :, None] * A * dc[None, None, :]
+        Y0 = dc[None, :, None] * np.linalg.pinv(As, rcond=1e-13) * drow[None, None, :]
+        W0 = -(Y0 @ V)                                                # (P, nu, m)
+        nu = W0.shape[1]
+        qn = np.concatenate(self.q_nom, axis=1)                       # (P, NJ)
+        Q0 = self.X[:, :3, :3]
+        c = np.ascontiguousarray
+        self._limbs = dict(
+            W=c(np.concatenate(Ws, axis=1)), consts=c(np.stack(consts)),
+            prog=c(np.concatenate(progs).astype(np.int64)), n_ins=n_ins, NF=nf,
+            args=(np.array(jtype, np.int64), np.array(junk, np.int64),
+                  np.array(lfo, np.int64), np.array(lnj, np.int64),
+                  np.array(ljo, np.int64), np.array(kpre, np.int64), c(np.cos(qn).T), c(np.sin(qn).T), c(qn.T),
+                  c(Q0.reshape(P, 9).T), c(self.X[:, :3, 3].T),
+                  c(Q0 @ mech.tool[:3, 3]), c(np.moveaxis(-Y0, 0, -1)),
+                  np.array(utype, np.int64), rows),
+            # the start x1 = delta @ W0: (S, m) @ (m, nu * P), unknown-major, pose last
+            W0=c(np.transpose(W0, (2, 1, 0)).reshape(m, nu * P)), nu=nu)
+
+    def limb_factors(self, delta: np.ndarray) -> np.ndarray:
+        """Every limb's perturbed factors side by side (one compiled pass): delta (S, m)
+        -> (S, NF, 3, 4), limb i from ``sum(n_j + 1 for j < i)``."""
+        T, S = self._limbs, delta.shape[0]
+        tw = self.scratch("limb_tw", (S, 6 * T["n_ins"]))
+        np.matmul(delta, T["W"], out=tw)
+        F = self.scratch("limb_F", (S, T["NF"], 3, 4))
+        kernels.assemble_factors(tw.reshape(S, T["n_ins"], 6), T["consts"], T["prog"], F)
+        return F
+
+    def _exact_limbs(self, delta, out, converged) -> None:
+        """The compiled limb solver; sample-poses it gives up on (a slow contraction, a
+        large step) go to the numpy Newton solver."""
+        S, P = delta.shape[0], self.n_poses
+        delta = np.ascontiguousarray(delta, dtype=np.float64)
+        F = self.limb_factors(delta)
+        T = self._limbs
+        x1 = self.scratch("limb_x1", (S, T["nu"] * P))
+        np.matmul(delta, T["W0"], out=x1)
+        iters = np.empty((S, P), dtype=np.int64)
+        retry = np.empty((S, P), dtype=bool)
+        # one compiled signature (C-contiguous): model "both" hands a strided view
+        dst = out if out.flags.c_contiguous else self.scratch("limb_out", out.shape)
+        conv = converged if converged.flags.c_contiguous else np.empty((S, P), dtype=bool)
+        kernels_parallel.limb_chord(x1.reshape(S, T["nu"], P), F, *T["args"], GENERIC_TOL_MM,
+                                    self.lc, MAX_ITER, dst, conv, iters, retry)
+        if dst is not out:
+            out[...] = dst
+        if conv is not converged:
+            converged[...] = conv
+        self.last_iterations = iters
+        self.last_retries = int(retry.sum())
+        if self.last_retries:
+            self._exact_generic(delta, out, converged, pairs=np.nonzero(retry))
+
     # -- the distance kernel -------------------------------------------------------------
     def _prepare_distance(self) -> None:
         mech, P = self.mech, self.n_poses
@@ -553,6 +679,74 @@ class ParallelPropagator(Propagator):
         a = np.einsum("pij,kj->pki", Q0, cn)
         J0 = np.concatenate([np.cross(a, w0), w0], axis=-1) / L0[..., None]   # (P, K, 6)
         self._dist["J0i"] = np.ascontiguousarray(np.linalg.inv(J0))
+        self._distance_tables()
+
+    def _distance_tables(self) -> None:
+        """The operands of :func:`kernels_parallel.distance_chord`, built once (plain
+        arrays: the plan stays picklable): one factor program for the factors the
+        distance closures read (every limb's side by side), the screw map as triplets
+        (column, insert, component, value), each limb's factor indexes, the nominal
+        geometry as the kernel computes it, and the per-pose table in tiles of ``DT``
+        poses (the last pose repeated to fill the last tile)."""
+        mech, P = self.mech, self.n_poses
+        consts, prog, lf, trip = [], [], [], []
+        nf = n_ins = 0
+        for k, (limb, form, fp, cols) in enumerate(zip(mech.limbs, self.forms,
+                                                       self.programs, self.limb_cols)):
+            rot = form["R"] is not None
+            want = [0, 1 if rot else -1, form["point"].index[-1] + 1,
+                    form["P"] + 1 if form["P"] is not None else -1, limb.chain.n_joints]
+            keep = sorted({f for f in want if f >= 0})
+            new = {f: nf + i for i, f in enumerate(keep)}
+            lf.append([new[f] if f >= 0 else -1 for f in want])
+            ins = {}
+            for f, kind, idx in fp._prog:
+                if f not in new:
+                    continue
+                if kind == 0:
+                    prog.append((new[f], 0, len(consts)))
+                    consts.append(fp._consts[idx])
+                else:
+                    ins[idx] = n_ins + len(ins)
+                    prog.append((new[f], 1, ins[idx]))
+            for g, gg in ins.items():
+                r, c = np.nonzero(fp._W[:, 6 * g:6 * g + 6])
+                trip += [(cols[ri], gg, ci, fp._W[ri, 6 * g + ci]) for ri, ci in zip(r, c)]
+            nf += len(keep)
+            n_ins += len(ins)
+        trip = np.array(trip, dtype=float).reshape(-1, 4)
+        D = dict(consts=np.ascontiguousarray(np.stack(consts)),
+                 prog=np.array(prog, dtype=np.int64).reshape(-1, 3),
+                 lf=np.array(lf, dtype=np.int64), NF=nf, G=max(n_ins, 1),
+                 tcol=trip[:, 0].astype(np.int64), tins=trip[:, 1].astype(np.int64),
+                 tcmp=trip[:, 2].astype(np.int64), tval=np.ascontiguousarray(trip[:, 3]))
+        Fn = np.empty((1, nf, 3, 4))
+        kernels.assemble_factors(np.zeros((1, D["G"], 6)), D["consts"], D["prog"], Fn)
+        gn = np.empty((len(mech.limbs), kernels_parallel._DG))
+        kernels_parallel.distance_nominal(Fn, D["lf"], gn)
+        D["gn"] = gn
+        # the per-pose table: rows of kernels_parallel.distance_chord
+        T = self._dist
+        DT, K = kernels_parallel.DT, len(mech.limbs)
+        nT = -(-P // DT)
+        idx = np.minimum(np.arange(nT * DT), P - 1)
+        rows = np.zeros((nT * DT, kernels_parallel._DNOM))
+        rows[:, 0:9] = T["Q0"].reshape(P, 9)[idx]
+        rows[:, 9:12] = T["Qt"][idx]
+        rows[:, 12:48] = T["J0i"].reshape(P, 36)[idx]
+        a0n = np.einsum("pij,kj->pki", T["Q0"], gn[:, 21:24])
+        for k in range(K):
+            o = 48 + kernels_parallel._DLIMB * k
+            rows[:, o:o + 3] = a0n[idx, k]
+            rows[:, o + 3] = T["cth"][idx, k]
+            rows[:, o + 4] = T["sth"][idx, k]
+            rows[:, o + 5] = T["qP"][idx, k]
+            rows[:, o + 6:o + 9] = 2.0 * T["w0"][idx, k]
+            rows[:, o + 9:o + 12] = 2.0 * T["l0"][idx, k]
+            rows[:, o + 12] = 0.5 * T["invL0"][idx, k]
+        D["nom"] = np.ascontiguousarray(
+            rows.reshape(nT, DT, -1).transpose(0, 2, 1)).reshape(-1)
+        self._dchord = D
 
     def _distance_geometry(self, Fs):
         """Per limb (stacked on axis 1): R0, t0, t1, u, d, c from factors [(S, n+1, 4, 4)]."""
@@ -580,18 +774,56 @@ class ParallelPropagator(Propagator):
         return [np.stack(lst, axis=1) for lst in outs]
 
     def _exact_distance(self, delta, out, converged) -> None:
+        """The compiled distance solver on the block (geometry and chord steps in one
+        call); the sample-poses it gives up on go to full Newton (distance_fk) on
+        those samples' rows only."""
+        if self.method != "chord":
+            return self._exact_distance_newton(delta, out, converged)
+        S, P = delta.shape[0], self.n_poses
+        D = self._dchord
+        delta = np.ascontiguousarray(delta, dtype=np.float64)
+        tw = self.scratch("dist_tw", (S, D["G"], 6))
+        F = self.scratch("dist_F", (S, D["NF"], 3, 4))
+        gw = self.scratch("dist_g", (S, D["gn"].size))
+        # one compiled signature (C-contiguous): model "both" hands a strided view
+        dst = out if out.flags.c_contiguous else self.scratch("dist_out", out.shape)
+        conv = converged if converged.flags.c_contiguous else np.empty((S, P), dtype=bool)
+        iters = np.empty((S, P), dtype=np.int64)
+        retry = np.empty((S, P), dtype=bool)
+        kernels_parallel.distance_chord(delta, D["tcol"], D["tins"], D["tcmp"], D["tval"], tw,
+                                        D["consts"], D["prog"], F, gw, D["lf"], D["gn"], D["nom"],
+                                        P, TOL_MM, self.lc, MAX_ITER, dst, conv, iters, retry)
+        self.last_retries = int(retry.sum())
+        if self.last_retries:
+            rows = np.nonzero(retry.any(axis=1))[0]
+            o, c, it = dst[rows], conv[rows], iters[rows]
+            self._exact_distance_newton(delta[rows], o, c, mask=retry[rows], iters=it)
+            dst[rows], conv[rows], iters[rows] = o, c, it
+        if dst is not out:
+            out[...] = dst
+        if conv is not converged:
+            converged[...] = conv
+        self.last_iterations = iters
+
+    def _exact_distance_newton(self, delta, out, converged, mask=None, iters=None) -> None:
+        """The numpy geometry and the distance kernels of before: chord steps, then full
+        Newton (``distance_fk``) where they give up; with ``mask`` (S, P) full Newton
+        on those sample-poses only."""
         S = delta.shape[0]
         R0, t0, t1, u, d, c = self._distance_geometry(self.factors(delta))
         R0n, t0n, t1n, un, dn, cn = self._nom
         D = self._dist
-        iters = np.empty((S, self.n_poses), dtype=np.int64)
+        if iters is None:
+            iters = np.empty((S, self.n_poses), dtype=np.int64)
         args = (np.ascontiguousarray(t0 - t0n), np.ascontiguousarray(R0 - R0n), self._R0n,
                 self._t1n, np.ascontiguousarray(t1 - t1n), np.ascontiguousarray(u - un),
                 np.ascontiguousarray(d - dn), np.ascontiguousarray(c),
                 np.ascontiguousarray(c - cn), D["cth"], D["sth"], D["qP"], D["w0"],
                 D["l0"], D["invL0"], D["Q0"], D["Qt"])
-        retry = np.empty((S, self.n_poses), dtype=bool)
-        if self.method == "chord":
+        retry = np.empty((S, self.n_poses), dtype=bool) if mask is None else mask
+        if mask is not None:
+            pass
+        elif self.method == "chord":
             kernels_parallel.distance_fk_chord(*args, D["J0i"], TOL_MM, self.lc, MAX_ITER,
                                                out, converged, iters, retry)
         else:
@@ -599,8 +831,9 @@ class ParallelPropagator(Propagator):
         if retry.any():
             kernels_parallel.distance_fk(*args, TOL_MM, self.lc, MAX_ITER, out, converged,
                                          iters, retry)
-        self.last_iterations = iters
-        self.last_retries = int(retry.sum())
+        if mask is None:
+            self.last_iterations = iters
+            self.last_retries = int(retry.sum())
 
 
 def _length_scale(mech: ParallelMechanism) -> float:

@@ -64,7 +64,19 @@ def _merged(J: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
 class Propagator:
     """What the serial and the parallel propagators share: per-thread work arrays and
     the first-order model, one GEMM through ``jacobian`` (P, 6, m); the subclass provides
-    ``_error_jacobian()``, ``m``, ``n_poses`` and a ``threading.local`` ``_local``."""
+    ``_error_jacobian()``, ``m``, ``n_poses`` and a ``threading.local`` ``_local``.
+
+    Picklable (a plan goes to the worker processes of a Dask cluster): the per-thread
+    work arrays are not sent, each process makes its own."""
+
+    def __getstate__(self) -> dict:
+        state = dict(self.__dict__)
+        state.pop("_local", None)
+        return state
+
+    def __setstate__(self, state: dict) -> None:
+        self.__dict__.update(state)
+        self._local = threading.local()
 
     def scratch(self, name: str, shape: tuple[int, ...]) -> np.ndarray:
         """A per-thread work array, reused from block to block.
@@ -161,6 +173,7 @@ class SerialPropagator(Propagator):
         self._trig = (np.ascontiguousarray(np.cos(self.q).T),
                       np.ascontiguousarray(np.sin(self.q).T),
                       np.ascontiguousarray(self.q.T))
+        self._nom = kernels.nominal_tiles(*self._trig, self.R0, self.p0)
         self.jtype = np.array([0 if t == "R" else 1 for t in chain.joint_types], np.int8)
         self._local = threading.local()
 
@@ -182,22 +195,28 @@ class SerialPropagator(Propagator):
         """Exact errors, delta (S, m) -> (S, P, 8) (one compiled call)."""
         if out is None:
             out = np.empty((delta.shape[0], self.n_poses, kernels.N_OUT))
+        # the kernel writes C-contiguous rows (one compiled version): a view such as the
+        # exact columns of model "both" gets them through a work array
+        dst = out if out.flags.c_contiguous else self.scratch("exact_out", out.shape)
         if not self.m:
             F = self.perturbed_factors(delta)
-            kernels.serial_exact(F, *self._trig, self.jtype, self.R0, self.p0, out)
-            return out
-        delta = np.ascontiguousarray(delta, dtype=np.float64)
-        kernels.exact_rows(delta, *self.exact_work(delta), out, kernels.CHUNK)
+            kernels.serial_exact(F, self._nom, self.jtype, self.R0, self.p0, dst)
+        else:
+            delta = np.ascontiguousarray(delta, dtype=np.float64)
+            kernels.exact_rows(delta, *self.exact_work(delta), dst, kernels.CHUNK)
+        if dst is not out:
+            out[...] = dst
         return out
 
     def exact_work(self, delta: np.ndarray) -> tuple:
         """The operands of :func:`kernels.exact_rows` for ``delta`` (S, m), m > 0:
         ``(W, tw, consts, prog, F)`` of the factor program (``tw = delta @ W``) with this
-        thread's work arrays, and ``(cqT, sqT, qvT, jtype, R0, p0)`` of the chain."""
+        thread's work arrays, and ``(nom, jtype, R0, p0)`` of the chain (``nom`` the
+        per-pose tables of :func:`kernels.nominal_tiles`)."""
         fp, S = self.program, delta.shape[0]
         tw = self.scratch("tw", (S, fp._n_inserts * 6))
         F = self.scratch("F", (S, len(self.chain.pieces), 3, 4))
-        return (fp._W, tw, fp._consts, fp._prog, F, *self._trig, self.jtype, self.R0,
+        return (fp._W, tw, fp._consts, fp._prog, F, self._nom, self.jtype, self.R0,
                 self.p0)
 
     def exact_reference(self, delta: np.ndarray) -> np.ndarray:
@@ -228,7 +247,11 @@ class FactorProgram:
 
     screws: ``(order, slot, xi)`` per column of ``delta``; inserts at one slot go in
     ``order`` (the tolerance entry), each ``exp(sum_j delta_j xi_j)`` over its columns.
+    Picklable like :class:`Propagator` (its per-thread work arrays stay behind).
     """
+
+    __getstate__ = Propagator.__getstate__
+    __setstate__ = Propagator.__setstate__
 
     def __init__(self, chain: SerialChain, screws) -> None:
         self.chain = chain

@@ -20,7 +20,6 @@ import warnings
 
 import numba as nb
 import numpy as np
-from scipy.stats import qmc
 
 from screwerr.sampling.distributions import Dist
 
@@ -51,6 +50,8 @@ def uniforms(seed: int, method: str, block_index: int, n: int, d: int,
     if d == 0:
         return np.empty((n, 0))
     if method == "sobol":
+        from scipy.stats import qmc      # scipy.stats costs ~0.5 s to import: only here
+
         eng = qmc.Sobol(d, scramble=True, seed=np.random.default_rng(seed))
         if block_index:
             eng.fast_forward(block_index * block)
@@ -234,8 +235,6 @@ class ParamTable:
     """
 
     def __init__(self, dists: list[Dist]) -> None:
-        from scipy import special
-
         d = len(dists)
         self.kinds = np.zeros(d, np.int64)
         self.prm = np.zeros((d, 6))
@@ -251,6 +250,8 @@ class ParamTable:
             elif kind == "triangular":
                 row[0] = 0.5 * (dist.low + dist.high)
             elif kind == "truncnormal":
+                from scipy import special        # only here: ~0.1 s to import
+
                 row[2] = float(special.ndtr((dist.low - dist.mean) / dist.sigma))
                 row[3] = float(special.ndtr((dist.high - dist.mean) / dist.sigma))
             self.kinds[j] = codes[kind]

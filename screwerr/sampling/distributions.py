@@ -13,7 +13,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy import special
 
 KINDS = ("normal", "truncnormal", "uniform", "triangular", "fixed")
 
@@ -81,7 +80,7 @@ class Dist:
             return float(np.clip(self.mean, self.low, self.high))
         a = (self.low - self.mean) / self.sigma
         b = (self.high - self.mean) / self.sigma
-        z = special.ndtr(b) - special.ndtr(a)
+        z = _special().ndtr(b) - _special().ndtr(a)
         return float(self.mean + self.sigma * (_phi(a) - _phi(b)) / z)
 
     def variance(self) -> float:
@@ -100,7 +99,7 @@ class Dist:
             return 0.0
         a = (self.low - self.mean) / self.sigma
         b = (self.high - self.mean) / self.sigma
-        z = special.ndtr(b) - special.ndtr(a)
+        z = _special().ndtr(b) - _special().ndtr(a)
         pa, pb = _phi(a), _phi(b)
         m = (pa - pb) / z
         return float(self.sigma**2 * (1.0 + (a * pa - b * pb) / z - m * m))
@@ -112,7 +111,7 @@ class Dist:
         if self.kind == "fixed":
             return np.full(u.shape, self.mean)
         if self.kind == "normal":
-            return self.mean + self.sigma * special.ndtri(u)
+            return self.mean + self.sigma * _special().ndtri(u)
         if self.kind == "uniform":
             return self.low + (self.high - self.low) * u
         if self.kind == "triangular":
@@ -126,9 +125,16 @@ class Dist:
             return np.full(u.shape, np.clip(self.mean, self.low, self.high))
         a = (self.low - self.mean) / self.sigma
         b = (self.high - self.mean) / self.sigma
-        ca, cb = special.ndtr(a), special.ndtr(b)
-        x = self.mean + self.sigma * special.ndtri(ca + u * (cb - ca))
+        ca, cb = _special().ndtr(a), _special().ndtr(b)
+        x = self.mean + self.sigma * _special().ndtri(ca + u * (cb - ca))
         return np.clip(x, self.low, self.high)
+
+
+def _special():
+    """scipy.special, imported at first use (it costs ~0.25 s at start-up)."""
+    from scipy import special
+
+    return special
 
 
 def _phi(x: float) -> float:

@@ -218,7 +218,8 @@ def _local_shift(xf, rs, n, P, C, valid, has_valid, shift, sset):  # pragma: no 
 def _four(xf, r, urs, rb, uPC, j0, j1, shf, t1, t2, bmn, bmx, off, iw, top, bf
           ):  # pragma: no cover
     """Sums, min, max and bin indexes of columns ``j0 .. j1`` of the four rows at ``r``
-    (all valid): added in sample order, as one sample at a time would."""
+    (all valid): added in sample order, as one sample at a time would (the careful pass
+    of :func:`_hist_scan`)."""
     r2 = r + urs
     r3 = r2 + urs
     r4 = r3 + urs
@@ -263,23 +264,6 @@ def _four(xf, r, urs, rb, uPC, j0, j1, shf, t1, t2, bmn, bmx, off, iw, top, bf
         bf[rb4 + j] = int(t if t < top else top)
 
 
-@njit(cache=True, nogil=True, inline="always")
-def _one(xf, r, rb, j0, j1, shf, t1, t2, bmn, bmx, off, iw, top, bf):  # pragma: no cover
-    """:func:`_four` for one row."""
-    for j in range(j0, j1):
-        v = xf[r + j]
-        d = v - shf[j]
-        t1[j] += d
-        t2[j] += d * d
-        if v < bmn[j]:
-            bmn[j] = v
-        if v > bmx[j]:
-            bmx[j] = v
-        t = np.floor(v * iw[j]) - off[j]
-        t = t if t > 0.0 else 0.0
-        bf[rb + j] = int(t if t < top else top)
-
-
 @njit(cache=True, nogil=True)
 def _hist_scan(xf, rs, r0, r1, P, C, valid, has_valid, shift, sset, k0, iwa, n_bins, bins,
                cnt, s1, s2, mn, mx):  # pragma: no cover
@@ -299,11 +283,14 @@ def _hist_scan(xf, rs, r0, r1, P, C, valid, has_valid, shift, sset, k0, iwa, n_b
     valid values (the key of ``x`` on the lattice of width ``1 / iw``, less the window's
     first key) and ``n_bins`` for the invalid ones.
 
-    Samples go four at a time: the runs of poses valid at all four go through one
-    vectorised loop, the other poses take the four samples one by one. Where many poses
-    are invalid (and for the last ``n % 4`` samples), a masked loop per sample instead,
-    where the invalid entries add ``+0.0`` to the run partials: that leaves them bitwise
-    unchanged, as a partial that starts at ``+0.0`` can never become ``-0.0``.
+    Without a mask, each run of ``_RUN`` samples goes first as if all valid, four samples
+    at a time through one vectorised loop, then one finiteness check of its partials (a
+    NaN or inf poisons them). A run that fails, and every run under a mask, goes again
+    sample by sample through a masked loop where the invalid entries add ``+0.0`` to the
+    run partials: that leaves them bitwise unchanged, as a partial that starts at
+    ``+0.0`` can never become ``-0.0``. (Until 2026-12-16 the careful pass also took
+    four samples at a time where poses were valid at all four: the same bits, but twice
+    the compiled code, about 3 s of a first run's compiling.)
     """
     N = n_bins
     top = float(n_bins - 1)
@@ -329,9 +316,7 @@ def _hist_scan(xf, rs, r0, r1, P, C, valid, has_valid, shift, sset, k0, iwa, n_b
         left += not sset[p]
     t1 = np.empty(PC)
     t2 = np.empty(PC)
-    okq = np.ones((4, P), np.bool_)        # sample-pose valid, for the samples at hand
-    okall = np.ones(P, np.bool_)           # ... for all of them
-    okj = np.empty(PC, np.bool_)
+    okj = np.empty(PC, np.bool_)           # the sample-pose of each entry valid
     smn = np.empty(PC)                     # min and max before the run
     smx = np.empty(PC)
     k = 0                                  # samples valid at every pose
@@ -342,10 +327,12 @@ def _hist_scan(xf, rs, r0, r1, P, C, valid, has_valid, shift, sset, k0, iwa, n_b
         for j in range(PC):
             t1[j] = 0.0
             t2[j] = 0.0
+        ca = i0                            # the first row of the careful pass
         if not has_valid:
             # optimistic: the whole run as if valid, then one check of the partials (a
             # NaN or inf value leaves them non-finite); if it fails, the run again,
-            # sample-pose by sample-pose (min and max restored; bins all rewritten)
+            # sample-pose by sample-pose (min and max restored; bins all rewritten).
+            # The last n % 4 rows of a block go through the careful pass in any case.
             for j in range(PC):
                 smn[j] = bmn[j]
                 smx[j] = bmx[j]
@@ -354,113 +341,46 @@ def _hist_scan(xf, rs, r0, r1, P, C, valid, has_valid, shift, sset, k0, iwa, n_b
                 _four(xf, uint64(i) * urs, urs, uint64(i) * uPC, uPC, uint64(0), uPC, shf,
                       t1, t2, bmn, bmx, off, iw, top, bf)
                 i += 4
-            while i < i1:
-                _one(xf, uint64(i) * urs, uint64(i) * uPC, uint64(0), uPC, shf, t1, t2,
-                     bmn, bmx, off, iw, top, bf)
-                i += 1
             fine = True
             for j in range(PC):
                 fine &= (t1[j] - t1[j] == 0.0) & (t2[j] - t2[j] == 0.0)
             if fine:
-                k += i1 - i0
+                k += i - i0
+                ca = i
+            else:
                 for j in range(PC):
-                    a1[j] += t1[j]
-                    a2[j] += t2[j]
-                continue
-            for j in range(PC):
-                bmn[j] = smn[j]
-                bmx[j] = smx[j]
-                t1[j] = 0.0
-                t2[j] = 0.0
-        i = i0
-        while i < i1:
-            m = 4 if i + 4 <= i1 else 1
+                    bmn[j] = smn[j]
+                    bmx[j] = smx[j]
+                    t1[j] = 0.0
+                    t2[j] = 0.0
+        # the careful pass: sample by sample, the invalid entries masked (they add +0.0)
+        for i in range(ca, i1):
             r = uint64(i) * urs            # row i of the block
             rb = uint64(i) * uPC           # ... of bins
-            # -- which sample-poses are valid
-            bad = False
-            for q in range(uint64(m)):
-                rq = r + q * urs
-                for j in range(uPC):
-                    v = xf[rq + j]
-                    bad |= not (v - v == 0.0)
-            allok = not bad
-            if has_valid:
-                for q in range(m):
-                    for p in range(P):
-                        allok &= valid[i + q, p]
-            masked = False
-            if allok:
-                k += m
-                masked = m == 1
-                if masked:
-                    for p in range(P):
-                        okq[0, p] = True
-            else:
-                nbad = 0
-                for p in range(P):
-                    g = True
-                    for q in range(m):
-                        good = valid[i + q, p] if has_valid else True
-                        if good and bad:
-                            rp = r + uint64(q) * urs + uint64(p * C)
-                            for c in range(uC):
-                                v = xf[rp + c]
-                                good &= v - v == 0.0
-                        okq[q, p] = good
-                        cnt[p] += good
-                        g &= good
-                    okall[p] = g
-                    nbad += not g
-                masked = m == 1 or 8 * nbad > P
-            if masked:
-                for q in range(m):
-                    rq = r + uint64(q) * urs
-                    bq = rb + uint64(q) * uPC
-                    for p in range(P):
-                        g = okq[q, p]
-                        for c in range(p * C, (p + 1) * C):
-                            okj[c] = g
-                    for j in range(uPC):
-                        v = xf[rq + j]
-                        g = okj[j]
-                        d = v - shf[j] if g else 0.0
-                        t1[j] += d
-                        t2[j] += d * d
-                        if g and v < bmn[j]:
-                            bmn[j] = v
-                        if g and v > bmx[j]:
-                            bmx[j] = v
-                        t = np.floor(v * iw[j]) - off[j]
-                        t = t if t > 0.0 else 0.0
-                        b = int(t if t < top else top)
-                        bf[bq + j] = b if g else N
-                i += m
-                continue
-            p = 0
-            while p < P:
-                # -- the next run [p0, p) of poses valid at all four samples
-                if allok:
-                    p0, p = 0, P
-                else:
-                    while p < P and not okall[p]:
-                        # some of the four sample-poses invalid: one sample at a time
-                        for q in range(4):
-                            rq = r + uint64(q) * urs
-                            bq = rb + uint64(q) * uPC
-                            if okq[q, p]:
-                                _one(xf, rq, bq, uint64(p * C), uint64((p + 1) * C), shf, t1,
-                                     t2, bmn, bmx, off, iw, top, bf)
-                            else:
-                                for c in range(p * C, (p + 1) * C):
-                                    bf[bq + uint64(c)] = N
-                        p += 1
-                    p0 = p
-                    while p < P and okall[p]:
-                        p += 1
-                _four(xf, r, urs, rb, uPC, uint64(p0 * C), uint64(p * C), shf, t1, t2, bmn,
-                      bmx, off, iw, top, bf)
-            i += 4
+            for p in range(P):
+                good = valid[i, p] if has_valid else True
+                if good:
+                    rp = r + uint64(p * C)
+                    for c in range(uC):
+                        v = xf[rp + c]
+                        good &= v - v == 0.0
+                cnt[p] += good
+                for c in range(p * C, (p + 1) * C):
+                    okj[c] = good
+            for j in range(uPC):
+                v = xf[r + j]
+                g = okj[j]
+                d = v - shf[j] if g else 0.0
+                t1[j] += d
+                t2[j] += d * d
+                if g and v < bmn[j]:
+                    bmn[j] = v
+                if g and v > bmx[j]:
+                    bmx[j] = v
+                t = np.floor(v * iw[j]) - off[j]
+                t = t if t > 0.0 else 0.0
+                b = int(t if t < top else top)
+                bf[rb + j] = b if g else N
         for j in range(PC):
             a1[j] += t1[j]
             a2[j] += t2[j]
@@ -475,7 +395,7 @@ def _hist_scan(xf, rs, r0, r1, P, C, valid, has_valid, shift, sset, k0, iwa, n_b
 _UNIT = 2**15
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, inline="always")
 def scan_rows(args, i0, i1):  # pragma: no cover
     """:meth:`BlockScan.rows` for compiled callers: ``args`` from
     :meth:`BlockScan.compiled_rows`, rows ``i0 .. i1`` (``i0`` a multiple of ``RUN``)."""
@@ -568,7 +488,7 @@ def _rekey(key, de):  # pragma: no cover
     return np.floor(key * math.ldexp(1.0, -de))
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, inline="always")
 def _hist_fit(xf, rs, bins, cnt, mn, mx, ex, k0, iw, has, wmin, wmax, n_bins, W, hi, low,
               tmp):  # pragma: no cover
     """Fit a histogram set's windows (``W`` keys) to a block with bin indexes ``bins``.
@@ -627,7 +547,7 @@ def _hist_fit(xf, rs, bins, cnt, mn, mx, ex, k0, iw, has, wmin, wmax, n_bins, W,
                     bins[i, j] = int(np.floor(xf[i * rs + j] * f) - start)
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, inline="always")
 def _hist_count(bins, pcnt, W, hi, low, pending):  # pragma: no cover
     """Count the bin indexes ``bins`` (rows, P * C) pose by pose (one pose's histograms
     stay in cache) into the low counts, normalised first where they could overflow
@@ -746,7 +666,14 @@ def _order_stats(counts, ks, lo, w, vmin, vmax, n, out):  # pragma: no cover
         if n[p] == 0:
             continue
         total = n[p]                                 # the counts add up to n
-        order = np.argsort(ks[:, p])
+        order = np.empty(Q, np.int64)           # argsort of ks[:, p] (a few entries:
+        for t in range(Q):                       # insertion, not numba's quicksort,
+            v = ks[t, p]                         # ~0.7 s less to compile; ties give
+            u = t                                # the same estimates in any order)
+            while u > 0 and ks[order[u - 1], p] > v:
+                order[u] = order[u - 1]
+                u -= 1
+            order[u] = t
         b = 0
         before = 0                                   # values in bins < b
         up = 0
@@ -1777,6 +1704,19 @@ class PoseStats:
             return np.clip(est, vmin[None, :], vmax[None, :])
 
 
+def _binom_ppf():
+    """``scipy.stats.binom.ppf`` for levels strictly between 0 and 1: the ufunc it calls
+    there (``scipy.special``), as scipy.stats costs about 0.5 s to import; scipy.stats
+    itself where scipy has no such ufunc."""
+    try:
+        from scipy.special._ufuncs import _binom_ppf as ppf
+    except ImportError:                          # pragma: no cover - another scipy
+        from scipy.stats import binom
+
+        return binom.ppf
+    return ppf
+
+
 def quantile_interval(stats, q: float, n: int, columns: Sequence[str],
                       confidence: float = 0.95) -> dict[str, tuple[np.ndarray, np.ndarray]]:
     """Distribution-free confidence interval of the ``q`` quantile from ``n`` samples.
@@ -1787,14 +1727,13 @@ def quantile_interval(stats, q: float, n: int, columns: Sequence[str],
     ``(l - 1) / (n - 1)`` and ``(u - 1) / (n - 1)``.  Returns ``{col: (low, high)}``,
     each (n_poses,).
     """
-    from scipy.stats import binom
-
     if n < 2:
         nan = np.full(stats.quantiles([q])[columns[0]].shape[1], np.nan)
         return {c: (nan, nan) for c in columns}
     a = (1.0 - confidence) / 2.0
-    lo_rank = max(int(binom.ppf(a, n, q)), 1)
-    hi_rank = min(int(binom.ppf(1.0 - a, n, q)) + 1, n)
+    ppf = _binom_ppf()
+    lo_rank = max(int(ppf(a, n, q)), 1)
+    hi_rank = min(int(ppf(1.0 - a, n, q)) + 1, n)
     levels = [(lo_rank - 1) / (n - 1), (hi_rank - 1) / (n - 1)]
     qv = stats.quantiles(levels)
     return {c: (qv[c][0], qv[c][1]) for c in columns}
