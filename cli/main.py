@@ -170,7 +170,13 @@ def run(config: Path = typer.Argument(..., metavar="CONFIG", help="config YAML f
                                        help="override a config key by dotted path "
                                             "(YAML value); repeatable"),
         workers: int = typer.Option(0, "--workers", min=0,
-                                    help="threads (0: one per CPU)"),
+                                    help="threads (0: one per CPU); with --scheduler "
+                                         "local, worker processes"),
+        scheduler: Optional[str] = typer.Option(
+            None, "--scheduler", metavar="ADDRESS",
+            help="run the blocks on a Dask cluster: tcp://host:8786, or local (a "
+                 "LocalCluster of --workers processes); default: execution.scheduler, "
+                 "else $DASK_SCHEDULER_ADDRESS, else in-process"),
         xlsx: bool = typer.Option(False, "--xlsx", help="also write summary.xlsx"),
         ) -> None:
     """Sample, propagate, write results, print a summary, evaluate checks."""
@@ -179,7 +185,7 @@ def run(config: Path = typer.Argument(..., metavar="CONFIG", help="config YAML f
 
     cfg = load_config(config, set_)
     plan = prepare(cfg, samples=samples, seed=seed, model=_model(model), out=out,
-                   overrides=set_, xlsx=True if xlsx else None)
+                   overrides=set_, xlsx=True if xlsx else None, scheduler=scheduler)
     n_workers = workers or (os.cpu_count() or 1)
     if sys.stdout.isatty() and not os.environ.get("CI"):
         from rich.progress import BarColumn, Progress, TimeRemainingColumn
@@ -264,7 +270,13 @@ def sweep(config: Path = typer.Argument(..., metavar="CONFIG",
                                          help="override a config key (YAML value), all "
                                               "points; repeatable"),
           workers: int = typer.Option(0, "--workers", min=0,
-                                      help="threads (0: one per CPU)"),
+                                      help="threads (0: one per CPU); with --scheduler "
+                                           "local, worker processes"),
+          scheduler: Optional[str] = typer.Option(
+              None, "--scheduler", metavar="ADDRESS",
+              help="run every point's blocks on a Dask cluster, in one stream of tasks: "
+                   "tcp://host:8786, or local; default: execution.scheduler, else "
+                   "$DASK_SCHEDULER_ADDRESS, else in-process"),
           junit: Optional[Path] = typer.Option(None, "--junit", help="write JUnit XML here"),
           ) -> None:
     """Run every point of the config's sweep: grid; one summary row per point."""
@@ -275,7 +287,8 @@ def sweep(config: Path = typer.Argument(..., metavar="CONFIG",
 
     try:
         base, points, out_root = plan_sweep(config, set_, samples=samples, seed=seed,
-                                            model=_model(model), out=out)
+                                            model=_model(model), out=out,
+                                            scheduler=scheduler)
     except ScrewerrError as exc:         # nothing runs; the CI report still says why
         if junit is not None:
             write_invalid_junit(junit, config, str(exc))

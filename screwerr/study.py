@@ -62,6 +62,8 @@ class Plan:
     auto: dict | None = None          # samples: auto -> {column: widest p99 interval}
     nested: tuple[int, int] | None = None    # (units, motions) for ISO 9283
     block_size: int = sampling.BLOCK
+    scheduler: str | None = None      # a Dask scheduler address, "local", or None
+    scheduler_source: str = ""        # where it was set (flag, config key, environment)
 
     @property
     def parallel(self) -> bool:
@@ -113,8 +115,11 @@ class Plan:
 
 def prepare(cfg, *, samples: int | None = None, seed: int | None = None,
             model: str | None = None, out: str | Path | None = None,
-            overrides=(), xlsx: bool | None = None) -> Plan:
-    """Resolve a validated config into a :class:`Plan` (raises ScrewerrError on bad input)."""
+            overrides=(), xlsx: bool | None = None, scheduler: str | None = None) -> Plan:
+    """Resolve a validated config into a :class:`Plan` (raises ScrewerrError on bad input).
+
+    ``scheduler`` (``--scheduler``) before the config's ``execution.scheduler`` before the
+    environment's ``DASK_SCHEDULER_ADDRESS``: where the blocks run (None: in-process)."""
     mech = cfg.mechanism
     if getattr(mech, "is_parallel", False):
         chain = None
@@ -168,10 +173,38 @@ def prepare(cfg, *, samples: int | None = None, seed: int | None = None,
     batch = cfg.sampling.batch
     batch_blocks = max(1, math.ceil(batch / sampling.BLOCK)) if batch else 1
     build_copula(cfg, [p for s in sources for p in s.params])     # bad names: exit 2 now
-    return Plan(cfg, chain, sources, traj, prop, n, seed,
+    address, where = resolve_scheduler(cfg, scheduler)
+    plan = Plan(cfg, chain, sources, traj, prop, n, seed,
                 cfg.sampling.method, model, out_dir, cloud_n, batch_blocks,
                 list(overrides), bool(cfg.output.xlsx if xlsx is None else xlsx), auto,
-                nested, block_size)
+                nested, block_size, address, where)
+    if cfg.output.cloud.url is not None:
+        from screwerr.products.cloud import check_url
+
+        check_url(plan)
+    return plan
+
+
+def resolve_scheduler(cfg, flag: str | None) -> tuple[str | None, str]:
+    """(address or None, where it was set): ``--scheduler``, else the config's
+    ``execution.scheduler`` (checked by the schema), else ``DASK_SCHEDULER_ADDRESS``
+    (SPEC.md). A bad flag or variable is bad input naming where it came from."""
+    from screwerr.config._fields import scheduler_problem
+
+    if flag is not None:
+        where = "--scheduler"
+        value = flag
+    elif cfg.execution.scheduler is not None:
+        return cfg.execution.scheduler, f"{cfg.source_path}, key 'execution.scheduler'"
+    else:
+        value = os.environ.get("DASK_SCHEDULER_ADDRESS", "")
+        where = "the environment variable DASK_SCHEDULER_ADDRESS"
+        if not value.strip():
+            return None, ""
+    problem = scheduler_problem(value)
+    if problem:
+        raise InputError(f"{where}: {problem}")
+    return value.strip(), where
 
 
 def _prepare_parallel(cfg):
@@ -231,7 +264,7 @@ def build_copula(cfg, params) -> sampling.GaussianCopula:
 # -- the run ---------------------------------------------------------------------------
 def run(plan: Plan, *, workers: int = 1,
         progress: Callable[[int, int], None] | None = None,
-        notify: Callable[[str], None] | None = None) -> dict:
+        notify: Callable[[str], None] | None = None, executor=None) -> dict:
     """Run a prepared study and commit its results directory; returns the run record.
 
     ``progress(done, total)`` is called after each block (samples); ``notify("compiling")``
@@ -239,18 +272,44 @@ def run(plan: Plan, *, workers: int = 1,
     results directory is replaced whole or not at all (:mod:`screwerr.results.transaction`);
     problems of the machine (disk full, read-only, a locked directory, a study too large
     for memory or disk) raise :class:`~screwerr.errors.InputError` naming the path or the
-    figure; a run whose every sample-pose is invalid raises :class:`RunError`."""
+    figure; a run whose every sample-pose is invalid raises :class:`RunError`.
+
+    With ``plan.scheduler`` the blocks run on a Dask cluster
+    (:mod:`screwerr.execution.distributed`): ``executor``, a connected
+    :class:`~screwerr.execution.distributed.DaskExecutor` (a sweep's, which has queued
+    this plan), else one made for this run and closed at its end."""
+    from screwerr.results.transaction import environment_error, is_environment_error
+
+    check_resources(plan, workers if plan.scheduler in (None, "local") else 1)
+    own = None
+    try:
+        if plan.scheduler is not None and executor is None:
+            from screwerr.execution.distributed import DaskExecutor
+
+            executor = own = DaskExecutor(plan.scheduler, workers,
+                                          source=plan.scheduler_source)
+        return _run(plan, workers, progress, notify, executor)
+    except BaseException as exc:
+        if is_environment_error(exc):
+            raise environment_error(exc, plan.out_dir) from None
+        raise
+    finally:
+        if executor is not None:
+            executor.release(plan)                # what is left of its tasks
+        if own is not None:
+            own.close()
+
+
+def _run(plan: Plan, workers, progress, notify, executor) -> dict:
     from threadpoolctl import threadpool_limits
 
     from screwerr.execution import blocks as engine
     from screwerr.products import for_plan
-    from screwerr.results.transaction import ResultsDir, environment_error, \
-        is_environment_error
+    from screwerr.results.transaction import ResultsDir
     from screwerr.statistics.streaming import PoseStats
 
     t_start = time.perf_counter()
     started = datetime.now(timezone.utc).isoformat(timespec="seconds")
-    check_resources(plan, workers)
     products = []
     try:
         with ResultsDir.open(plan.out_dir) as rd:
@@ -258,6 +317,11 @@ def run(plan: Plan, *, workers: int = 1,
                 notify("compiling")
             timings = {"compile_s": engine.warm_up(plan), "pipeline_s": 0.0,
                        "write_s": 0.0}
+            if executor is not None and not executor.expects(plan):
+                from screwerr.products.cloud import cloud_spool
+
+                spool = cloud_spool(plan, rd, "cloud")
+                executor.expect(plan, _rounds(plan), spool)
             stats = PoseStats(plan.propagator.n_poses, plan.columns,
                               n_samples_total=plan.samples)
             products = for_plan(plan)
@@ -268,7 +332,7 @@ def run(plan: Plan, *, workers: int = 1,
                     p.begin(rd.stage)
                 t_loop = time.perf_counter()
                 done, auto_rounds = _sample(plan, workers, stats, products, progress,
-                                            timings)
+                                            timings, executor)
                 timings["pipeline_s"] = time.perf_counter() - t_loop
                 t_end = time.perf_counter()
                 fin = _finish_statistics(plan, stats, done)
@@ -276,6 +340,9 @@ def run(plan: Plan, *, workers: int = 1,
                 record.update(_validity(plan, fin))
                 if auto_rounds is not None:
                     record["auto_samples"] = _auto_record(plan, auto_rounds)
+                if executor is not None:
+                    record["execution"] = {**executor.describe(),
+                                           **executor.job_record(plan)}
                 for p in products:
                     record.update(p.finish(fin, rd.stage))
             timings["write_s"] += time.perf_counter() - t_end
@@ -284,11 +351,9 @@ def run(plan: Plan, *, workers: int = 1,
             record["throughput_sample_poses_per_s"] = (
                 done * plan.propagator.n_poses / max(timings["pipeline_s"], 1e-9))
             rd.commit(record)
-    except BaseException as exc:
+    except BaseException:
         for p in products:
             p.abort()
-        if is_environment_error(exc):
-            raise environment_error(exc, plan.out_dir) from None
         raise
     return record
 
@@ -297,10 +362,11 @@ class RunError(InputError):
     """A run that cannot give a result: every sample-pose invalid."""
 
 
-def _sample(plan: Plan, workers: int, stats, products, progress, timings):
-    """The block loop: every block computed on ``workers`` threads, scanned into
-    ``stats``, handed to every product; folded in block order. Returns (samples run,
-    the rounds of ``samples: auto`` or None)."""
+def _sample(plan: Plan, workers: int, stats, products, progress, timings,
+            executor=None):
+    """The block loop: every block computed on ``workers`` threads (or the tasks of a
+    Dask ``executor``), scanned into ``stats``, handed to every product; folded in block
+    order. Returns (samples run, the rounds of ``samples: auto`` or None)."""
     from screwerr.execution.local import iterate_blocks
 
     def per_block(b, start, stop, x, vals):
@@ -308,15 +374,18 @@ def _sample(plan: Plan, workers: int, stats, products, progress, timings):
 
     done, auto_rounds = 0, ([] if plan.auto is not None else None)
     for b0, b1 in _rounds(plan):
-        for summary, (stop, parts) in iterate_blocks(plan, workers, per_block,
-                                                     blocks=(b0, b1), stats=stats):
+        if executor is None:
+            items = iterate_blocks(plan, workers, per_block, blocks=(b0, b1), stats=stats)
+        else:
+            items = executor.blocks(plan, (b0, b1), stats, products, progress, done)
+        for summary, (stop, parts) in items:
             stats.fold(summary)
             t1 = time.perf_counter()
             for p, part in zip(products, parts):
                 if part is not None:
                     p.fold(part)
             done = stop
-            if progress is not None:
+            if progress is not None and executor is None:
                 progress(done, plan.samples)
             timings["write_s"] += time.perf_counter() - t1
         if auto_rounds is not None:
@@ -457,6 +526,8 @@ def check_resources(plan: Plan, workers: int) -> None:
             f"per-pose statistics on {workers} worker(s)), but only "
             f"{max(have, 0) / 2**30:.3g} GiB is available; use fewer poses or "
             f"--workers, or a larger machine")
+    if plan.cfg.output.cloud.url is not None:
+        return                                   # the cloud goes to its URL, not here
     size = cloud_bytes(plan.cloud_samples, plan.propagator.n_poses, len(plan.columns),
                        len(plan.params))
     free = free_bytes(plan.out_dir)

@@ -65,6 +65,11 @@ def _check_keys(base, path, overrides, run_opts) -> None:
                               f"key ({_dotted(k)}); expected each key once",
                               file=file, path="sweep.keys")
         seen[k] = key
+    for k in seen:
+        if k[:1] == ("execution",):
+            raise ConfigError(f"'{seen[k]}' cannot be swept: where the blocks run changes "
+                              f"no result (use --scheduler for the whole sweep)",
+                              file=file, path="sweep.keys")
     for flag, k in _FLAG_KEYS.items():
         if run_opts.get(flag) is not None and k in seen:
             raise InputError(f"--{flag} contradicts the sweep over '{seen[k]}' in {file}: "
@@ -89,6 +94,10 @@ def plan_sweep(path: str | Path, overrides=(), **run_opts) -> tuple[object, list
         raise ConfigError("has no 'sweep:' grid; expected sweep: {keys: {KEY: [values]}}",
                           file=str(path), path="sweep")
     _check_keys(base, path, overrides, run_opts)
+    if base.output.cloud.url is not None:
+        raise ConfigError("a sweep writes each point's cloud into the point's directory; "
+                          "output.cloud.url applies to 'screwerr run'", file=str(path),
+                          path="output.cloud.url")
     out_root = run_opts.pop("out", None)
     if out_root is not None and not str(out_root).strip():
         check_target(str(out_root))             # an empty --out: refused, named
@@ -107,10 +116,11 @@ def plan_sweep(path: str | Path, overrides=(), **run_opts) -> tuple[object, list
     return base, points, out_root
 
 
-def _run_point(plan, workers: int, notify) -> tuple[dict | None, int, str | None]:
+def _run_point(plan, workers: int, notify, executor=None
+               ) -> tuple[dict | None, int, str | None]:
     """(record, exit code, error message) of one point; only Ctrl-C / SIGTERM escape."""
     try:
-        rec = run(plan, workers=workers, notify=notify)
+        rec = run(plan, workers=workers, notify=notify, executor=executor)
     except ScrewerrError as exc:
         return None, 2, str(exc)
     except Exception as exc:           # a bug: reported in the point's row, exit 3
@@ -123,66 +133,91 @@ def run_sweep(base, points, out_root: Path, *, workers: int = 1, progress=None,
               notify=None) -> dict:
     """Run every planned point into the staged sweep directory; write sweep.parquet,
     sweep.csv and the manifest sweep.json; commit. Returns the sweep summary (with
-    ``table``, the DataFrame, and ``exit_code``, the worst point's)."""
-    import pandas as pd
-
+    ``table``, the DataFrame, and ``exit_code``, the worst point's). With a scheduler
+    (the points' ``plan.scheduler``) every point's tasks go to one Dask cluster in one
+    stream, queued up front, so that the cluster stays busy from point to point."""
     from screwerr.results.transaction import ResultsDir
-    from screwerr.results.writers import unit_of_column, units_from_columns, write_csv, \
-        write_parquet
 
     check_texts = [c.text for c in base.checks]
     started = datetime.now(timezone.utc).isoformat(timespec="seconds")
     rows, records = [], []
-    with ResultsDir.open(out_root) as rd:
-        for i, (point, sets, plan) in enumerate(points):
-            final = plan.out_dir
-            plan.out_dir = rd.stage / final.name
-            t0 = time.perf_counter()
-            rec, code, error = _run_point(plan, workers, notify)
-            seconds = time.perf_counter() - t0
-            status = ("error" if error is not None else "passed" if code == 0
-                      else "failed")
-            row = {"point": i, **point}
-            for col, st in HEADLINE:
-                row[f"{col}_{st}"] = (rec["trajectory_max"][plan.primary(col)][st]["value"]
-                                      if rec is not None else float("nan"))
-            for j in range(len(check_texts)):
-                c = rec["checks"][j] if rec is not None and j < len(rec["checks"]) else {}
-                row[f"check{j}_value"] = c.get("value", float("nan"))
-                row[f"check{j}_passed"] = bool(c.get("passed", False))
-            row["checks_passed"] = bool(rec is not None and rec["checks_passed"])
-            row["status"] = status
-            row["exit_code"] = code
-            row["error"] = error or ""
-            row["time_s"] = seconds
-            row["dir"] = str(final)
-            rows.append(row)
-            records.append({"point": i, "overrides": sets, "status": status,
-                            "exit_code": code, "error": error, "time_s": seconds,
-                            "checks": rec["checks"] if rec is not None else [],
-                            "dir": str(final)})
-            if progress is not None:
-                progress(i + 1, len(points))
-        df = pd.DataFrame(rows)
-        for k in base.sweep.keys:
-            if not all(isinstance(v, (int, float)) and not isinstance(v, bool)
-                       for v in df[k]):
-                df[k] = df[k].map(lambda v: v if isinstance(v, str) else json.dumps(v))
-        units = units_from_columns(df.columns, overrides={
-            **{k: "as the swept key" for k in base.sweep.keys},
-            **{f"check{j}_value": unit_of_column(c.column) for j, c in
-               enumerate(base.checks)}})
-        write_parquet(rd.stage / "sweep.parquet", df, units=units,
-                      config_hash=base.config_hash, extra_meta={"checks": check_texts})
-        write_csv(rd.stage / "sweep.csv", df)
-        exit_code = max((r["exit_code"] for r in records), default=0)
-        summary = {"screwerr_version": __version__, "name": base.name,
-                   "config_file": str(base.source_path), "config_hash": base.config_hash,
-                   "keys": list(base.sweep.keys), "mode": base.sweep.mode,
-                   "checks": check_texts, "points": records, "started": started,
-                   "finished": datetime.now(timezone.utc).isoformat(timespec="seconds"),
-                   "passed": exit_code == 0, "exit_code": exit_code}
-        rd.commit(summary, "sweep.json")
+    scheduler = points[0][2].scheduler if points else None
+    executor = None
+    if scheduler is not None:                 # one cluster, one stream of every point
+        from screwerr.execution.distributed import DaskExecutor
+
+        executor = DaskExecutor(scheduler, workers, source=points[0][2].scheduler_source)
+    try:
+        with ResultsDir.open(out_root) as rd:
+            return _sweep_points(base, points, rd, workers, progress, notify, executor,
+                                 check_texts, started, rows, records)
+    finally:
+        if executor is not None:
+            executor.close()
+
+
+def _sweep_points(base, points, rd, workers, progress, notify, executor, check_texts,
+                  started, rows, records) -> dict:
+    import pandas as pd
+
+    from screwerr.products.cloud import cloud_spool
+    from screwerr.results.writers import unit_of_column, units_from_columns, write_csv, \
+        write_parquet
+    from screwerr.study import _rounds
+
+    if executor is not None:
+        for i, (_point, _sets, plan) in enumerate(points):
+            spool = cloud_spool(plan, rd, f"cloud-{i:03d}")
+            executor.expect(plan, _rounds(plan), spool)
+    for i, (point, sets, plan) in enumerate(points):
+        final = plan.out_dir
+        plan.out_dir = rd.stage / final.name
+        t0 = time.perf_counter()
+        rec, code, error = _run_point(plan, workers, notify, executor)
+        seconds = time.perf_counter() - t0
+        status = ("error" if error is not None else "passed" if code == 0
+                  else "failed")
+        row = {"point": i, **point}
+        for col, st in HEADLINE:
+            row[f"{col}_{st}"] = (rec["trajectory_max"][plan.primary(col)][st]["value"]
+                                  if rec is not None else float("nan"))
+        for j in range(len(check_texts)):
+            c = rec["checks"][j] if rec is not None and j < len(rec["checks"]) else {}
+            row[f"check{j}_value"] = c.get("value", float("nan"))
+            row[f"check{j}_passed"] = bool(c.get("passed", False))
+        row["checks_passed"] = bool(rec is not None and rec["checks_passed"])
+        row["status"] = status
+        row["exit_code"] = code
+        row["error"] = error or ""
+        row["time_s"] = seconds
+        row["dir"] = str(final)
+        rows.append(row)
+        records.append({"point": i, "overrides": sets, "status": status,
+                        "exit_code": code, "error": error, "time_s": seconds,
+                        "checks": rec["checks"] if rec is not None else [],
+                        "dir": str(final)})
+        if progress is not None:
+            progress(i + 1, len(points))
+    df = pd.DataFrame(rows)
+    for k in base.sweep.keys:
+        if not all(isinstance(v, (int, float)) and not isinstance(v, bool)
+                   for v in df[k]):
+            df[k] = df[k].map(lambda v: v if isinstance(v, str) else json.dumps(v))
+    units = units_from_columns(df.columns, overrides={
+        **{k: "as the swept key" for k in base.sweep.keys},
+        **{f"check{j}_value": unit_of_column(c.column) for j, c in
+           enumerate(base.checks)}})
+    write_parquet(rd.stage / "sweep.parquet", df, units=units,
+                  config_hash=base.config_hash, extra_meta={"checks": check_texts})
+    write_csv(rd.stage / "sweep.csv", df)
+    exit_code = max((r["exit_code"] for r in records), default=0)
+    summary = {"screwerr_version": __version__, "name": base.name,
+               "config_file": str(base.source_path), "config_hash": base.config_hash,
+               "keys": list(base.sweep.keys), "mode": base.sweep.mode,
+               "checks": check_texts, "points": records, "started": started,
+               "finished": datetime.now(timezone.utc).isoformat(timespec="seconds"),
+               "passed": exit_code == 0, "exit_code": exit_code}
+    rd.commit(summary, "sweep.json")
     summary["table"] = df
     return summary
 

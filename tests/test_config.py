@@ -502,7 +502,7 @@ def test_unknown_top_level_key(tmp_path):
     assert e.path == "tolerence" and e.line == line_of(text, "tolerence:")
     assert str(e) == (f"{tmp_path / 'c.yaml'}, key 'tolerence', line {e.line}: unknown key "
                       f"'tolerence'; did you mean 'tolerances'? expected one of: name, units, "
-                      f"mechanism, tolerances, trajectory, sampling, model, output, checks, "
+                      f"mechanism, tolerances, trajectory, sampling, model, output, execution, checks, "
                       f"spec, sweep")
 
 
@@ -977,7 +977,7 @@ def test_schema_shape():
     assert schema["type"] == "object" and schema["additionalProperties"] is False
     assert {"mechanism", "trajectory"} <= set(schema["required"])
     assert set(schema["properties"]) == {"name", "units", "mechanism", "tolerances",
-                                         "trajectory", "sampling", "model", "output", "checks",
+                                         "trajectory", "sampling", "model", "output", "execution", "checks",
                                          "spec", "sweep"}
 
 

@@ -320,6 +320,31 @@ NonNegInt = Annotated[int, PlainValidator(_plain(_int_at_least(0)),
                       _AS_INT]
 Text = Annotated[str, PlainValidator(_plain(_name), json_schema_input_type=str), _AS_STR]
 
+SCHEDULER_PATTERN = (r"^(local|inproc://.+|((tcp|tls|ws|wss|ucx)://)?[^\s:/]+:[0-9]{1,5})$")
+
+
+def scheduler_problem(value: Any) -> str | None:
+    """Why ``value`` is not ``local`` or a Dask scheduler address (``tcp://host:8786``,
+    ``tls://...``, ``host:port``); None when it is one."""
+    a = value.strip() if isinstance(value, str) else None
+    if a and re.match(SCHEDULER_PATTERN, a):
+        port = a.rpartition(":")[2]
+        if a == "local" or a.startswith("inproc://") or 0 < int(port) < 65536:
+            return None
+    return (f"expected 'local' or a Dask scheduler address like tcp://host:8786, got "
+            f"{describe(value)}")
+
+
+def _scheduler(v: Any) -> str:
+    problem = scheduler_problem(v)
+    if problem:
+        raise Problem(problem)
+    return v.strip()
+
+
+Scheduler = Annotated[str, PlainValidator(_plain(_scheduler), json_schema_input_type=str),
+                      _AS_STR]
+
 
 class Model(BaseModel):
     """Common settings: unknown keys are errors, with a did-you-mean."""

@@ -24,6 +24,7 @@ import copy
 import re
 from typing import Any
 
+from screwerr.config._fields import SCHEDULER_PATTERN
 from screwerr.maths.iso286 import GRADES, HOLE_LETTERS, SHAFT_LETTERS
 from screwerr.products.checks import COLUMNS as CHECK_COLUMNS
 from screwerr.products.checks import LINEAR_SUFFIX, OPS, STATS
@@ -110,6 +111,8 @@ DOCS: dict[str, dict[str, str]] = {
         "model": "the propagation model: exact (the default), linear (first order) or "
                  "both (the first-order columns get the suffix _lin)",
         "output": "where the results go and what is written",
+        "execution": "where the blocks run: in-process threads (the default) or a Dask "
+                     "cluster",
         "checks": "pass/fail checks, each '<column>.<statistic> <op> <number>' like "
                   "'dpos_mm.p99 < 0.8': the trajectory's extreme of that per-pose "
                   "statistic (the largest; the smallest for min) against the number, in "
@@ -438,10 +441,20 @@ DOCS: dict[str, dict[str, str]] = {
         "cloud": "how much of the error cloud goes into cloud.parquet",
         "xlsx": "true: also write summary.xlsx (default false)",
     },
+    "Execution": {
+        "": "Where the blocks run. Results are bit for bit the same either way.",
+        "scheduler": "'local' (a Dask LocalCluster of --workers processes) or a Dask "
+                     "scheduler address like tcp://host:8786; unset, in-process threads "
+                     "(or the environment's DASK_SCHEDULER_ADDRESS); --scheduler "
+                     "overrides it",
+    },
     "Cloud": {
         "": "The error cloud in cloud.parquet.",
         "samples": "how many samples (≥ 0) or 'all' (refused when it would not fit on the "
                    "disk); unset, a capped default",
+        "url": "an fsspec URL (s3://bucket/study, file:///shared/study) where the workers "
+               "of a Dask cluster write the full cloud as partitioned datasets instead of "
+               "the results directory; needs samples: all and a scheduler",
     },
     "Sweep": {
         "": "A grid of config overrides for 'screwerr sweep': each point is the config "
@@ -482,6 +495,7 @@ CONSTRAINTS: dict[str, dict[str, dict[str, Any]]] = {
         "spec": _LIMITS,
     },
     "Joint": {"name": {"pattern": r"^(?!all$)[A-Za-z0-9_-]+$"}},
+    "Execution": {"scheduler": {"pattern": SCHEDULER_PATTERN}},
     "SerialMechanism": {"joints": {"minItems": 1}},
     "DeltaMechanism": {"R": _POSITIVE, "La": _POSITIVE, "Lb": _POSITIVE,
                        "r": _NON_NEGATIVE, "a1": _NON_NEGATIVE, "a2": _NON_NEGATIVE},

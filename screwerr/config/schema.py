@@ -33,7 +33,7 @@ from screwerr.errors import ScrewerrError
 from screwerr.maths.units import (ANGLE_UNITS, LENGTH_UNITS, UNIT_SPELLINGS, canonical_unit,
                                   describe)
 from screwerr.config._fields import (CONTEXT, Angle, Context, Frequency, Length, NonNegInt, NonNegLength,
-                      NumOrStr, PosInt, PositiveTime, Problem, Screw, Text, Vec3,
+                      NumOrStr, PosInt, PositiveTime, Problem, Scheduler, Screw, Text, Vec3,
                       Vec3Length, _plain, band, context, fail, names_short,
                       quantity, raise_problem, text, unknown, unknown_key_message)
 from screwerr.config._fields import Model as _Model
@@ -1259,14 +1259,27 @@ def _cloud_samples(v: Any) -> int | str:
         raise Problem(f"expected 'all' or an integer ≥ 0, got {describe(v)}") from None
 
 
+def _url(v: Any) -> str:
+    import re
+
+    if not isinstance(v, str) or not re.match(r"^[A-Za-z][A-Za-z0-9+.-]*://\S+$", v.strip()):
+        raise Problem(f"expected an fsspec URL like s3://bucket/study or "
+                      f"file:///shared/study, got {describe(v)}")
+    return v.strip()
+
+
 class Cloud(_Model):
     """How many samples go into ``cloud.parquet``: ``"all"`` or a number; unset, the first
-    1000 samples and at most 1e6 rows (sample-poses)."""
+    1000 samples and at most 1e6 rows (sample-poses). ``url``: an fsspec URL where a
+    cluster's workers write the full cloud instead (needs ``samples: all`` and a
+    scheduler)."""
 
     samples: Optional[Annotated[Union[Literal["all"], int], PlainValidator(
         _plain(_cloud_samples),
         json_schema_input_type=Union[Literal["all"], Annotated[int, Field(ge=0)]]),
         _AS_IS]] = None
+    url: Optional[Annotated[str, PlainValidator(_plain(_url), json_schema_input_type=str),
+                            _AS_IS]] = None
 
 
 class Output(_Model):
@@ -1276,6 +1289,15 @@ class Output(_Model):
     dir: Optional[Text] = None
     cloud: Cloud = Field(default_factory=Cloud)
     xlsx: bool = False
+
+
+class Execution(_Model):
+    """Where the blocks run: ``scheduler`` ``local`` (a Dask LocalCluster of ``--workers``
+    processes) or a Dask scheduler address (``tcp://host:8786``); unset, in-process
+    threads, or the environment's ``DASK_SCHEDULER_ADDRESS``. ``--scheduler`` overrides
+    it. Results are bit for bit the same either way."""
+
+    scheduler: Optional[Scheduler] = None
 
 
 # -- the config -----------------------------------------------------------------------------
@@ -1420,6 +1442,7 @@ class Config(_Model):
     sampling: Sampling = Field(default_factory=Sampling)
     model: Literal["exact", "linear", "both"] = "exact"
     output: Output = Field(default_factory=Output)
+    execution: Execution = Field(default_factory=Execution)
     checks: list[CheckEntry] = Field(default_factory=list)
     spec: SpecEntry = Field(default_factory=dict)
     sweep: Optional[Sweep] = None
@@ -1463,7 +1486,9 @@ class Config(_Model):
             CONTEXT.reset(token)
         if isinstance(data, dict):
             cfg._raw = copy.deepcopy(data)
-            cfg._config_hash = config_hash(data, referenced_files(cfg))
+            # where the blocks run changes no number: not part of the hash
+            cfg._config_hash = config_hash({k: v for k, v in data.items()
+                                            if k != "execution"}, referenced_files(cfg))
         if source is not None:
             cfg._source_path = source.absolute()
         if cfg.name is None:

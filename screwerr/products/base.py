@@ -12,6 +12,14 @@ The run loop (:func:`screwerr.study.run`) calls, for each product that
    product's files into the staging directory, return its part of the run record;
 4. :meth:`~Product.abort` if the run ends in an error instead.
 
+On a Dask cluster (:mod:`screwerr.execution.distributed`) step 2 is split: each task
+makes its own instances of the products on the worker, calls
+:meth:`~Product.on_worker`, then :meth:`~Product.block` on each of its blocks and, at
+its end, :meth:`~Product.task_partial` (what ``block`` left in the worker's instance,
+e.g. a quantile state); the client calls :meth:`~Product.merge_partial` with it as the
+task arrives (any order) and :meth:`~Product.fold` with the blocks' parts in block
+order, as in one process.
+
 A new product is one new module with a :class:`Product` subclass and one line in
 :data:`screwerr.products.REGISTRY`; the run loop does not change.
 """
@@ -81,4 +89,18 @@ class Product:
         return {}
 
     def abort(self) -> None:
-        """The run failed: release what :meth:`begin` opened."""
+        """The run failed: release what :meth:`begin` (or :meth:`on_worker`) opened."""
+
+    # -- on a cluster ----------------------------------------------------------------
+    def on_worker(self, spool: str | None, b0: int) -> None:
+        """On a worker, before the blocks of a task starting at block ``b0``: ``spool``
+        is the run's directory for files workers write themselves (a shared path), or
+        None."""
+
+    def task_partial(self):
+        """On a worker, after the blocks of a task: what :meth:`block` left in this
+        instance that :meth:`fold` does not get (picklable), or None."""
+        return None
+
+    def merge_partial(self, partial) -> None:
+        """On the client, in any order: a task's :meth:`task_partial`."""

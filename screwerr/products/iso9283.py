@@ -82,6 +82,12 @@ class ISO9283(Product):
     def fold(self, part) -> None:
         self.stats.fold(part)
 
+    def task_partial(self):
+        return self.stats.partial()              # the quantile state of the task's units
+
+    def merge_partial(self, partial) -> None:
+        self.stats.merge(partial)
+
     def finish(self, run: Finished, stage: Path) -> dict:
         import pandas as pd
 

@@ -148,7 +148,7 @@ def _file(d: Path, name: str) -> Path:
     from screwerr.errors import InputError
 
     f = d / name
-    if not f.is_file():
+    if not (f.is_file() or (f.is_dir() and name.endswith(".parquet"))):  # a dataset
         raise InputError(f"results directory '{d}' has no {name}, which the figures "
                          "need; run screwerr again to rewrite the directory")
     return f

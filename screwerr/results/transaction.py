@@ -293,6 +293,7 @@ class ResultsDir:
         self._lock_fd: int | None = None
         self._lock_path = self.parent / _hidden(target, ".lock")
         self.committed = False
+        self._spools: list[Path] = []
 
     @classmethod
     def open(cls, target: str | os.PathLike) -> "ResultsDir":
@@ -388,7 +389,10 @@ class ResultsDir:
                 if rel != manifest_name:
                     manifest[rel] = file_digest(p)
         record["manifest"] = dict(sorted(manifest.items()))
-        record["files"] = sorted(k for k in manifest if "/" not in k) + [manifest_name]
+        # top-level files, and partitioned datasets (a cluster's cloud.parquet/) by name
+        record["files"] = sorted({k if "/" not in k else k.split("/")[0] for k in manifest
+                                  if "/" not in k or k.split("/")[0].endswith(".parquet")}
+                                 ) + [manifest_name]
         write_json(self.stage / manifest_name, record)
         _fsync_dir(self.stage)
         import signal
@@ -402,6 +406,7 @@ class ResultsDir:
             self._swap()
             self.committed = True
             COMMITTED.append(self.target)
+            self._drop_spools()
             self._unlock()
         finally:
             if main:
@@ -423,11 +428,27 @@ class ResultsDir:
         _fsync_dir(self.parent)
         self.stage = None
 
+    def spool(self, label: str) -> Path:
+        """A new directory beside the target for files that other processes (the workers
+        of a Dask cluster) write during the run, ``.<name>.staging-<label>-<hex>``:
+        removed when this directory commits or aborts, and, as a staging leftover, by the
+        next run into the target if this one is killed."""
+        d = self.parent / f"{_hidden(self.target, _STAGING)}{label}-{secrets.token_hex(6)}"
+        d.mkdir()
+        self._spools.append(d)
+        return d
+
+    def _drop_spools(self) -> None:
+        for d in self._spools:
+            shutil.rmtree(d, ignore_errors=True)
+        self._spools = []
+
     def abort(self) -> None:
         """Drop the staged files; the previous results stay as they were."""
         if self.stage is not None:
             shutil.rmtree(self.stage, ignore_errors=True)
             self.stage = None
+        self._drop_spools()
         self._unlock()
 
     def __enter__(self) -> "ResultsDir":

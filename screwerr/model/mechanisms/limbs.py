@@ -586,17 +586,19 @@ def spherical2(knob: float, *, tool=None) -> ParallelMechanism:
                      Target(i, lb.sites[g.name], SCREW6[p]))
     tool = lie.trans(0.0, 0.0, knob) if tool is None else tool
 
-    def pose_from_tool(points: np.ndarray) -> np.ndarray:
-        """Knob tip points (P, 3) -> platform rotations (P, 4, 4), seed 001 eq. (39):
-        the knob direction n gives q2 = atan2(n_x, n_z) and the yoke angle of chain 2."""
-        n = points / np.linalg.norm(points, axis=1, keepdims=True)
-        q2 = np.arctan2(n[:, 0], n[:, 2])
-        th = np.arctan2(-n[:, 1], np.hypot(n[:, 0], n[:, 2]))
-        return lie.rot_y(q2) @ lie.rot_x(th)
-
     return assemble("spherical2", limbs, tool=tool, home=np.eye(4), spherical=True,
                     structural=sites, description={"knob": knob},
-                    pose_from_tool=pose_from_tool)
+                    pose_from_tool=_gearshift_pose_from_tool)
+
+
+def _gearshift_pose_from_tool(points: np.ndarray) -> np.ndarray:
+    """Knob tip points (P, 3) -> platform rotations (P, 4, 4), seed 001 eq. (39): the
+    knob direction n gives q2 = atan2(n_x, n_z) and the yoke angle of chain 2. (Module
+    level, so that a plan pickles for the workers of a cluster.)"""
+    n = points / np.linalg.norm(points, axis=1, keepdims=True)
+    q2 = np.arctan2(n[:, 0], n[:, 2])
+    th = np.arctan2(-n[:, 1], np.hypot(n[:, 0], n[:, 2]))
+    return lie.rot_y(q2) @ lie.rot_x(th)
 
 
 # -- generic limbs from YAML ----------------------------------------------------------------------
