@@ -361,6 +361,29 @@ def test_warm_up_compiles_every_kernel_needs_compile_checks(config):
     assert not blocks.needs_compile(plan)
 
 
+@pytest.mark.parametrize("config, model", [("gough-stewart", "linear"),
+                                           ("rupu", "linear"), ("rupu", "both"),
+                                           ("delta-seed003", "both")])
+def test_warm_up_compiles_every_kernel_of_each_model(config, model):
+    """As above for the other models of parallel mechanisms (their first order runs
+    through the engine's fused scan too)."""
+    from screwerr.config import load_config
+    from screwerr.execution import blocks
+    from screwerr.statistics import streaming
+    from screwerr.study import prepare
+
+    plan = prepare(load_config(ROOT / "configs" / f"{config}.yaml", [f"model={model}"]))
+    kernels = blocks.plan_kernels(plan)
+    assert len(set(kernels)) == len(kernels)
+    blocks.warm_up(plan)
+    for k in kernels:
+        if k is streaming._hist_scan and not k.signatures:
+            assert streaming.scan_rows.signatures
+            continue
+        assert k.signatures, k.py_func.__qualname__
+    assert not blocks.needs_compile(plan)
+
+
 def test_warm_up_compiles_one_quantile_mode_only():
     from screwerr.config import load_config
     from screwerr.execution import blocks

@@ -276,9 +276,13 @@ def test_tasks_cover_the_blocks_in_order_and_rounds_end_on_task_edges():
         edges = {b for _, b in t}
         assert all(b in edges for _, b in rounds)
     t = task_ranges(plan, [(0, 100_000)], 1)
-    # about 2e7 sample-poses a task: 196 blocks of 1024 samples x 100 poses
-    assert max(b - a for a, b in t) == 196
+    # about 4e7 sample-poses a task: 391 blocks of 1024 samples x 100 poses
+    assert max(b - a for a, b in t) == 391
     assert max(b - a for a, b in task_ranges(plan, [(0, 1000)], 2)) == 125
+    # sampling.batch sets the task size (whole blocks)
+    plan.cfg = SimpleNamespace(sampling=SimpleNamespace(batch=5000))
+    plan.batch_blocks = 5
+    assert {b - a for a, b in task_ranges(plan, [(0, 1000)], 2)} == {5}
 
 
 def test_nothing_of_dask_is_imported_without_a_scheduler(tmp_path):

@@ -350,10 +350,10 @@ def plan_kernels(plan) -> list:
         out.append(kernels.exact_rows)               # exact model (the worst case's too)
         if plan.model == "exact" and not exact_stats:
             out.append(_exact_rows_scanned)
-        if plan.model == "linear":
-            out.append(kernels.linear_rows if exact_stats else _linear_rows_scanned)
         if plan.model == "both":
             out.append(kernels.linear_rows)
+    if m and plan.model == "linear":                 # first order, any mechanism
+        out.append(kernels.linear_rows if exact_stats else _linear_rows_scanned)
     solver = getattr(plan.propagator, "solver", "") if plan.parallel and m else ""
     if solver in ("generic", "distance"):
         from screwerr.propagation import closure_kernels

@@ -36,10 +36,10 @@ import numpy as np
 
 from screwerr.errors import InputError
 
-# sample-poses a task computes at least (about a second on one core for a serial arm):
-# the per-task cost of a Dask task (a few ms) and of its result's transfer must be small
-# beside it
-TASK_SAMPLE_POSES = 20_000_000
+# sample-poses a task computes at least (about two seconds of one core for a serial arm):
+# the per-task costs (Dask's few ms, the quantile partial: made in ~0.05 s on the worker,
+# up to ~10 MB sent, merged in ~0.02 s on the client) must be small beside it
+TASK_SAMPLE_POSES = 40_000_000
 # ... and samples per task per value column, so that a task's histogram partial (about
 # n_poses x n_columns x n_bins bytes) is small beside the values it summarises
 TASK_SAMPLES_PER_COLUMN = 8192
@@ -130,16 +130,23 @@ def stats_params(plan) -> dict:
 
 def task_ranges(plan, rounds: list[tuple[int, int]], threads: int) -> list[tuple[int, int]]:
     """The block ranges of the tasks of ``plan``: within each round (``samples: auto``
-    rounds must end on task edges), about ``max(TASK_SAMPLE_POSES / poses,
-    TASK_SAMPLES_PER_COLUMN * columns)`` samples each, fewer where that leaves fewer
-    than ``TASKS_PER_THREAD`` tasks per thread."""
+    rounds must end on task edges), ``sampling.batch`` samples each where the config sets
+    it (in whole blocks), else about ``max(TASK_SAMPLE_POSES / poses,
+    TASK_SAMPLES_PER_COLUMN * columns)`` samples, fewer where that leaves fewer than
+    ``TASKS_PER_THREAD`` tasks per thread."""
     P, C, B = plan.propagator.n_poses, len(plan.columns), plan.block_size
-    want = max(TASK_SAMPLE_POSES / P, TASK_SAMPLES_PER_COLUMN * C)
-    per = max(1, math.ceil(want / B))
+    batch = getattr(getattr(getattr(plan, "cfg", None), "sampling", None), "batch", None)
+    if batch:
+        per, balance = plan.batch_blocks, False
+    else:
+        per = max(1, math.ceil(max(TASK_SAMPLE_POSES / P, TASK_SAMPLES_PER_COLUMN * C)
+                               / B))
+        balance = True
     out = []
     for b0, b1 in rounds:
         nb = b1 - b0
-        k = max(1, min(per, math.ceil(nb / (TASKS_PER_THREAD * max(threads, 1)))))
+        k = per if not balance else max(
+            1, min(per, math.ceil(nb / (TASKS_PER_THREAD * max(threads, 1)))))
         out += [(a, min(a + k, b1)) for a in range(b0, b1, k)]
     return out
 
