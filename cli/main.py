@@ -368,13 +368,23 @@ def _terminate(signum, _frame):
 
 
 def main() -> None:
+    import gc
+
     for sig in (signal.SIGTERM, signal.SIGHUP):
         signal.signal(sig, _terminate)
+    # imports (numba, numpy, pydantic, typer) make ~140 000 long-lived objects: at the
+    # default threshold (700) the collector searches them ~330 times a run (0.1-0.15 s);
+    # every 50 000 allocations it still collects, 4 times a run (0.05 s)
+    gc.set_threshold(50_000, 20, 10)
     try:
         app()
     finally:                  # the work is done: a late signal must not change the exit
         for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP):
             signal.signal(sig, signal.SIG_IGN)
+        # the interpreter's teardown would search the ~140 000 objects of numba, numpy,
+        # pydantic ... for cycles again and again (~0.2 s of a run's wall time); frozen,
+        # they are left to the end of the process (refcounted objects are still freed)
+        gc.freeze()
 
 
 if __name__ == "__main__":

@@ -554,15 +554,28 @@ def _check_columns(plan: Plan, extremes: dict) -> dict:
     return out
 
 
+def _version_of(module: str) -> str:
+    """A package's version without importing it where a run did not (pandas: ~0.2 s)."""
+    import sys
+
+    if module in sys.modules:
+        return sys.modules[module].__version__
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        return version(module)
+    except PackageNotFoundError:                      # pragma: no cover - a source tree
+        return __import__(module).__version__
+
+
 def versions() -> dict:
     import numba
-    import pandas
     import pyarrow
     import scipy
 
     return {"screwerr": __version__, "python": platform.python_version(),
             "numpy": np.__version__, "scipy": scipy.__version__,
-            "pandas": pandas.__version__, "pyarrow": pyarrow.__version__,
+            "pandas": _version_of("pandas"), "pyarrow": pyarrow.__version__,
             "numba": numba.__version__}
 
 

@@ -15,7 +15,6 @@ For every spec'd error column with limit ``L`` (a signed component's limit appli
 from __future__ import annotations
 
 import numpy as np
-from scipy import stats
 
 from screwerr.products.base import Finished, Product
 
@@ -25,6 +24,8 @@ CONFIDENCE = 0.95
 
 def exact_interval(k, n, confidence: float = CONFIDENCE):
     """Clopper–Pearson interval of a binomial proportion, elementwise: (low, high)."""
+    from scipy import stats          # here, not at import: ~0.45 s, and only spec'd runs
+
     k = np.asarray(k, dtype=np.float64)
     n = np.asarray(n, dtype=np.float64)
     a = 1.0 - confidence

@@ -74,19 +74,24 @@ def long_table(c: dict):
     contribution (output unit squared)."""
     import pandas as pd
 
+    return pd.DataFrame(long_columns(c))
+
+
+def long_columns(c: dict) -> dict[str, np.ndarray]:
+    """:func:`long_table` as ``{column: array}`` (what the writer takes, no pandas)."""
     v = c["value"]
     P, O, G = v.shape
     sh = shares(v)
     src = np.array([g[0] for g in c["groups"]], dtype=object)
     par = np.array([g[1] for g in c["groups"]], dtype=object)
-    return pd.DataFrame({
+    return {
         "pose": np.repeat(np.arange(P, dtype=np.int64), O * G),
         "source": np.tile(src, P * O),
         "parameter": np.tile(par, P * O),
         "output": np.tile(np.repeat(np.array(c["outputs"], dtype=object), G), P),
         "share": sh.reshape(-1),
         "contribution": v.reshape(-1),
-    })
+    }
 
 
 def ranking(c: dict, output: str, top: int = 10) -> list[dict]:
@@ -123,8 +128,8 @@ class Contributions(Product):
 
         plan = self.plan
         c = contributions(plan.propagator.jacobian, plan.sources)
-        table = long_table(c)
-        units = units_from_columns(table.columns,
+        table = long_columns(c)
+        units = units_from_columns(table,
                                    overrides={"contribution": "output unit squared"})
         write_parquet(stage / "contributions.parquet", table, units=units,
                       config_hash=plan.cfg.config_hash,

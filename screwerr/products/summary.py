@@ -25,6 +25,11 @@ def summary_frame(run: Finished):
     """The summary table (pandas DataFrame, one row per pose)."""
     import pandas as pd
 
+    return pd.DataFrame(summary_columns(run))
+
+
+def summary_columns(run: Finished) -> dict[str, np.ndarray]:
+    """The summary table as ``{column: (P,) array}``, in column order."""
     plan, res = run.plan, run.res
     T0 = plan.propagator.nominal
     rpy = rpy_from_matrix(T0[:, :3, :3])
@@ -47,7 +52,7 @@ def summary_frame(run: Finished):
         for end in ("p99_ci_low", "p99_ci_high"):
             if f"{c}_{end}" in res:
                 data[f"{c}_{end}"] = res[f"{c}_{end}"]
-    return pd.DataFrame(data)
+    return {k: np.asarray(v) for k, v in data.items()}
 
 
 class Summary(Product):
@@ -57,10 +62,10 @@ class Summary(Product):
         from screwerr.results.writers import units_from_columns, write_csv, write_parquet
 
         plan = self.plan
-        summary = summary_frame(run)
+        summary = summary_columns(run)        # no pandas: writers take the arrays
         meta = {"model": plan.model, "samples": run.samples, "seed": plan.seed}
         write_parquet(stage / "summary.parquet", summary,
-                      units=units_from_columns(summary.columns),
+                      units=units_from_columns(summary),
                       config_hash=plan.cfg.config_hash, extra_meta=meta)
         write_csv(stage / "summary.csv", summary)
         stats, res = run.stats, run.res

@@ -24,7 +24,11 @@ fixed values.  Its support function is the sum of theirs:
   split in four until none is left, so the reported maximum is certified to ``rtol``
   (``*_wc_upper`` is the certified upper bound).
 - The extreme point follows from the maximising direction ``u*``: ``sign(u*.a_j)`` on
-  segments, ``B_d^T u* / |B_d^T u*|`` on discs; the exact model is evaluated there.
+  segments, ``B_d^T u* / |B_d^T u*|`` on discs; the exact model is evaluated there.  A
+  region symmetric about the origin (every interval centred on zero, the usual case)
+  has ``h(-u) = h(u)``: half the sphere is searched, and the exact model is evaluated
+  at both extreme points ``+-y*`` and the larger is reported (which of the two a search
+  over the whole sphere found first was a matter of rounding).
 """
 
 from __future__ import annotations
@@ -82,11 +86,67 @@ def support(A, c, half, Bs, pose, u) -> np.ndarray:
     return h
 
 
-# poses whose worst case is searched at once (memory: the patches of these poses, each
-# with its columns gathered, stay a few hundred MB whatever the trajectory's length)
-POSE_CHUNK = 64
+# poses whose worst case is searched at once: only the first level's patches (216 a pose,
+# 108 for a region symmetric about the origin) grow with it, the later ones are capped by
+# max_patches (a level of 10^6 patches takes ~0.3 GB); the support is evaluated
+# SUPPORT_BATCH patches at a time (~40 MB of work arrays)
+POSE_CHUNK = 128
+SUPPORT_BATCH = 16384
 
 _FACES = np.array([[0, 1, 2], [1, 2, 0], [2, 0, 1]])      # face normal axis, in-plane axes
+_CORNERS = np.array([[-1.0, -1.0], [-1.0, 1.0], [1.0, -1.0], [1.0, 1.0]])   # (sa, sb)
+
+
+class _Support:
+    """h at several directions of each patch, its pose's columns gathered once a patch:
+    the interval columns scaled by their half-widths (zero widths left out), and the
+    (radius-scaled) disc columns side by side by size (2: pins, 3: balls)."""
+
+    def __init__(self, A, c, half, Bs) -> None:
+        half = np.asarray(half, dtype=np.float64)
+        P = A.shape[0]
+        seg = half > 0
+        cols = A[:, :, seg].transpose(2, 0, 1).reshape(int(seg.sum()), P * 3)
+        h = half[seg]
+        if np.isfinite(cols).all():
+            # columns zero at every pose add nothing; equal columns (a joint's D-H
+            # theta and its encoder, the orientation of parallel lengths) add their
+            # half-widths: h_i |u.a| + h_j |u.a| = (h_i + h_j) |u.a|
+            nz = np.any(cols != 0, axis=1)
+            cols, h = cols[nz], h[nz]
+            if len(cols):
+                cols, inv = np.unique(cols, axis=0, return_inverse=True)
+                h = np.bincount(inv.ravel(), weights=h, minlength=len(cols))
+        self.seg = np.ascontiguousarray(
+            cols.reshape(len(cols), P, 3).transpose(1, 2, 0) * h)           # (P, 3, S)
+        self.discs = []                                   # (P, 3, n k) columns, k
+        Bs = [B for B in Bs if np.any(B != 0) or not np.isfinite(B).all()]
+        for k in sorted({B.shape[2] for B in Bs}):
+            same = [B for B in Bs if B.shape[2] == k]
+            self.discs.append((np.ascontiguousarray(np.concatenate(same, axis=2)), k))
+        self.c = np.ascontiguousarray(c)[:, :, None] if np.any(c) else None  # (P, 3, 1)
+
+    def __call__(self, pose, U) -> np.ndarray:
+        """U (N, q, 3): q directions (any length) of each patch at pose[i] -> (N, q)."""
+        out = np.zeros(U.shape[:2])
+        for a in range(0, len(pose), SUPPORT_BATCH):
+            sl = slice(a, a + SUPPORT_BATCH)
+            u, p, h = U[sl], pose[sl], out[sl]
+            if self.c is not None:
+                h += np.matmul(u, self.c[p])[..., 0]                      # (n, q)
+            if self.seg.shape[2]:
+                X = np.matmul(u, self.seg[p])                              # (n, q, S)
+                np.abs(X, out=X)
+                h += X @ np.ones(X.shape[2])
+            for D, k in self.discs:
+                Y = np.matmul(u, D[p])                                     # (n, q, n k)
+                Y *= Y
+                r2 = Y[..., 0::k].copy()
+                for i in range(1, k):
+                    r2 += Y[..., i::k]
+                np.sqrt(r2, out=r2)
+                h += r2 @ np.ones(r2.shape[2])
+        return out
 
 
 def max_norm(A, c, half, Bs, rtol: float = 1e-9, n0: int = 6,
@@ -97,13 +157,19 @@ def max_norm(A, c, half, Bs, rtol: float = 1e-9, n0: int = 6,
     about an axis: a disc alone, or a disc beside segments along its normal) the patches
     left after pruning double with every level; once more than ``max_patches`` would be
     left the search stops, and ``upper`` (always a rigorous bound) is then looser than
-    ``rtol`` (the caller reports how much)."""
+    ``rtol`` (the caller reports how much).
+
+    A region symmetric about the origin (``c`` zero at a pose: ``h(-u) = h(u)``) is
+    searched on half the sphere, the faces +x, +y and +z, which hold one of every pair
+    ``u, -u``; ``u`` is then the one of the two maximising directions found there."""
     P = A.shape[0]
+    sup = _Support(A, c, half, Bs)
+    symmetric = not np.any(c)
     g = (np.arange(n0) + 0.5) / n0 * 2.0 - 1.0
     ga, gb = [x.ravel() for x in np.meshgrid(g, g, indexing="ij")]
     centres = []
     for axis, ia, ib in _FACES:
-        for sgn in (1.0, -1.0):
+        for sgn in ((1.0,) if symmetric else (1.0, -1.0)):
             q = np.zeros((len(ga), 3))
             q[:, axis], q[:, ia], q[:, ib] = sgn, ga, gb
             centres.append(q)
@@ -116,24 +182,24 @@ def max_norm(A, c, half, Bs, rtol: float = 1e-9, n0: int = 6,
     upper = np.full(P, -np.inf)
     for _ in range(max_levels):
         u0 = pts / np.linalg.norm(pts, axis=1, keepdims=True)
-        h0 = support(A, c, half, Bs, pose, u0)
+        # upper bound: h at the patch corners projected on the tangent plane at u0; h
+        # at the centre and the four corners of every patch in one evaluation
+        face = np.argmax(np.abs(pts), axis=1)
+        ia, ib = (face + 1) % 3, (face + 2) % 3
+        rows = np.arange(len(pts))
+        ea, eb = np.zeros_like(pts), np.zeros_like(pts)
+        ea[rows, ia] = w
+        eb[rows, ib] = w
+        q = (pts[:, None, :] + _CORNERS[None, :, :1] * ea[:, None, :]
+             + _CORNERS[None, :, 1:] * eb[:, None, :])                      # (n, 4, 3)
+        t = q / np.einsum("nck,nk->nc", q, u0)[:, :, None]
+        H = sup(pose, np.concatenate([u0[:, None, :], t], axis=1))
+        h0, ub = H[:, 0], H[:, 1:].max(axis=1)
         order = np.lexsort((-h0, pose))
         first = order[np.r_[True, pose[order][1:] != pose[order][:-1]]]
         better = h0[first] > best[pose[first]]
         best[pose[first[better]]] = h0[first[better]]
         best_u[pose[first[better]]] = u0[first[better]]
-        # upper bound: h at the patch corners projected on the tangent plane at u0
-        face = np.argmax(np.abs(pts), axis=1)
-        ia, ib = (face + 1) % 3, (face + 2) % 3
-        ub = np.full(len(pts), -np.inf)
-        rows = np.arange(len(pts))
-        for sa in (-1.0, 1.0):
-            for sb in (-1.0, 1.0):
-                q = pts.copy()
-                q[rows, ia] += sa * w
-                q[rows, ib] += sb * w
-                t = q / np.einsum("nk,nk->n", q, u0)[:, None]
-                ub = np.maximum(ub, support(A, c, half, Bs, pose, t))
         keep = ub > best[pose] + rtol * np.abs(best[pose]) + 1e-300
         upper = best.copy()
         if keep.any():
@@ -171,11 +237,23 @@ def extreme_delta(J3: np.ndarray, reg: dict, u: np.ndarray) -> np.ndarray:
     return delta
 
 
+def _exact_at(prop, delta: np.ndarray, col: int) -> np.ndarray:
+    """Column ``col`` of the exact model at pose p for screw magnitudes delta[p]: (P,)."""
+    P = delta.shape[0]
+    ex = np.empty(P)
+    for k0 in range(0, P, 128):
+        k1 = min(P, k0 + 128)
+        vals = prop.exact(np.ascontiguousarray(delta[k0:k1]))
+        ex[k0:k1] = vals[np.arange(k1 - k0), np.arange(k0, k1), col]
+    return ex
+
+
 def worst_case(prop, sources, rtol: float = 1e-9) -> dict:
     """Per-pose worst case: first-order component extremes ``wc_min``/``wc_max``
     (P, 6; rows dx, dy, dz, rx, ry, rz), certified maximal norms ``dpos_mm_wc``,
     ``drot_rad_wc`` with their upper bounds, and the exact model's norms at the
-    first-order extreme points, ``dpos_mm_wc_exact``, ``drot_rad_wc_exact`` (P,)."""
+    first-order extreme points, ``dpos_mm_wc_exact``, ``drot_rad_wc_exact`` (P,; the
+    larger of the two where the region is symmetric about the origin)."""
     J = prop.jacobian
     reg = regions(sources)
     out = {}
@@ -194,11 +272,12 @@ def worst_case(prop, sources, rtol: float = 1e-9) -> dict:
         out[f"{name}_wc"] = res["value"]
         out[f"{name}_wc_upper"] = res["upper"]
         delta = extreme_delta(J3, reg, res["u"])
-        ex = np.empty(P)
-        for k0 in range(0, P, 128):                  # exact model: pose p at delta*_p
-            k1 = min(P, k0 + 128)
-            vals = prop.exact(np.ascontiguousarray(delta[k0:k1]))
-            ex[k0:k1] = vals[np.arange(k1 - k0), np.arange(k0, k1), col]
+        ex = _exact_at(prop, delta, col)
+        # a region symmetric about the origin has its first-order maximum at u and -u:
+        # the exact model at the worse of the two extreme points
+        sym = ~np.any(c, axis=1)
+        if sym.any():
+            ex[sym] = np.fmax(ex[sym], _exact_at(prop, -delta, col)[sym])
         out[f"{name}_wc_exact"] = ex
     return out
 
@@ -211,8 +290,6 @@ class WorstCase(Product):
     def finish(self, run: Finished, stage) -> dict:
         from screwerr.results.writers import units_from_columns, write_parquet
 
-        import pandas as pd
-
         plan, t_s = self.plan, run.t_s
         wc = worst_case(plan.propagator, plan.sources)
         table = {"pose": np.arange(run.n_poses, dtype=np.int64), "t_s": t_s}
@@ -222,7 +299,7 @@ class WorstCase(Product):
         for c in ("dpos_mm", "drot_rad"):
             for end in ("wc", "wc_upper", "wc_exact"):
                 table[f"{c}_{end}"] = wc[f"{c}_{end}"]
-        write_parquet(stage / "worstcase.parquet", pd.DataFrame(table),
+        write_parquet(stage / "worstcase.parquet", table,
                       units=units_from_columns(list(table)),
                       config_hash=plan.cfg.config_hash,
                       extra_meta={"model": "first order over the tolerance region, exact "

@@ -324,9 +324,43 @@ def _dictionary_columns(schema: pa.Schema) -> list[str]:
     return [f.name for f in schema if not pa.types.is_floating(f.type)]
 
 
-def _to_arrow(values: Any, type_: pa.DataType) -> pa.Array | pa.ChunkedArray:
+def _from_numpy(values: Any) -> pa.Array | None:
+    """A 1-D numpy array of numbers, booleans or text as an Arrow array built from its
+    buffers (no copy for numbers), or None for anything else. ``pa.array`` would do the
+    same but imports pandas on its first call (~0.2 s), which a run needs nowhere else.
+    NaN stays a NaN value (not null), as ``pa.array`` leaves it; text becomes
+    ``large_string``, the type a pandas text column gets."""
+    if not isinstance(values, np.ndarray) or values.ndim != 1:
+        return None
+    kind = values.dtype.kind
+    n = len(values)
+    if kind in "iuf" and values.dtype.byteorder in "=|" and values.dtype.itemsize in (1, 2, 4, 8):
+        arr = np.ascontiguousarray(values)
+        return pa.Array.from_buffers(pa.from_numpy_dtype(arr.dtype), n,
+                                     [None, pa.py_buffer(arr)])
+    if kind == "b":
+        bits = np.packbits(values, bitorder="little")
+        return pa.Array.from_buffers(pa.bool_(), n, [None, pa.py_buffer(bits)])
+    if kind in "OU":
+        cache: dict[str, bytes] = {}          # text columns repeat a few labels
+        try:
+            encoded = [cache[v] if v in cache else cache.setdefault(v, v.encode("utf-8"))
+                       for v in values.tolist()]
+        except (AttributeError, TypeError):   # not all text (None, bytes, numbers ...)
+            return None
+        offsets = np.zeros(n + 1, dtype=np.int64)
+        np.cumsum(np.fromiter(map(len, encoded), np.int64, n), out=offsets[1:])
+        return pa.LargeStringArray.from_buffers(n, pa.py_buffer(offsets),
+                                                pa.py_buffer(b"".join(encoded)))
+    return None
+
+
+def _to_arrow(values: Any, type_: pa.DataType | None = None) -> pa.Array | pa.ChunkedArray:
     if isinstance(values, (pa.Array, pa.ChunkedArray)):
-        return values if values.type == type_ else values.cast(type_)
+        return values if type_ is None or values.type == type_ else values.cast(type_)
+    arr = _from_numpy(values)
+    if arr is not None:
+        return arr if type_ is None or arr.type == type_ else arr.cast(type_)
     # pyarrow converts strided arrays element by element; a contiguous copy is ~10x faster
     return pa.array(np.ascontiguousarray(values), type=type_)
 
@@ -345,7 +379,8 @@ def _to_table(data: Any, schema: pa.Schema | None = None) -> pa.Table:
                                  f"missing {missing}, unexpected {extra}")
             return pa.Table.from_arrays([_to_arrow(data[f.name], f.type) for f in schema],
                                         schema=schema)
-        table = pa.table({k: np.ascontiguousarray(v) for k, v in data.items()})
+        table = pa.Table.from_arrays([_to_arrow(v) for v in data.values()],
+                                     names=[str(k) for k in data])
     else:
         import pandas as pd
 
@@ -512,7 +547,21 @@ def write_csv(path: PathLike, df: Any) -> Path:
 
     Floats are written as the shortest text that reads back to the same double; NaN as
     an empty field; no index column. Opens as is in a spreadsheet.
+
+    ``df`` may also be ``{column: 1-D numpy array}`` of numbers: written without pandas,
+    the same text as ``DataFrame(df).to_csv(index=False)`` (the fields as pandas makes
+    them, numpy's shortest round-trip text, through the same ``csv`` writer).
     """
+    fields = _csv_fields(df)
+    if fields is not None:
+        import csv
+
+        path = Path(path)
+        with atomic_open(path, "w") as f:
+            w = csv.writer(f, lineterminator="\n")
+            w.writerow([str(k) for k in df])
+            w.writerows(zip(*fields))
+        return path
     import pandas as pd
 
     if not isinstance(df, pd.DataFrame):
@@ -521,6 +570,25 @@ def write_csv(path: PathLike, df: Any) -> Path:
     with atomic_open(path, "w") as f:
         df.to_csv(f, index=False, lineterminator="\n")
     return path
+
+
+def _csv_fields(data: Any) -> list[list[str]] | None:
+    """The CSV fields of ``{column: 1-D int or float numpy array}``, column by column, as
+    pandas' ``to_csv`` writes them (``values.astype(str)``, NaN as ""); None for anything
+    else (a DataFrame, text, unequal lengths), which goes through pandas."""
+    if not isinstance(data, Mapping) or not data:
+        return None
+    cols = list(data.values())
+    if not all(isinstance(v, np.ndarray) and v.ndim == 1 and v.dtype.kind in "iuf"
+               for v in cols) or len({len(v) for v in cols}) != 1:
+        return None
+    out = []
+    for v in cols:
+        s = v.astype(str)
+        if v.dtype.kind == "f":
+            s[np.isnan(v)] = ""
+        out.append(s.tolist())
+    return out
 
 
 def write_text(path: PathLike, text: str) -> Path:
