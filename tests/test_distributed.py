@@ -442,3 +442,38 @@ def test_a_worker_killed_mid_run_gives_the_same_bits(tmp_path, processes):
     rec = json.loads((tmp_path / "o" / "run.json").read_text())
     assert rec["execution"]["tasks"] > 2
     assert len(client.scheduler_info()["workers"]) == 1       # it stayed dead
+
+
+def test_workers_of_another_screwerr_are_refused(tmp_path):
+    """A worker whose screwerr is another version (here a stand-in package first on
+    its PYTHONPATH) would compute with other code: the run is refused, exit 2, naming
+    the worker and both versions, before anything is written."""
+    fake = tmp_path / "fake"
+    (fake / "screwerr").mkdir(parents=True)
+    (fake / "screwerr" / "__init__.py").write_text('__version__ = "0.0-other"\n')
+    sf = tmp_path / "scheduler.json"
+    sched = subprocess.Popen([str(BIN / "dask"), "scheduler", "--port", "0",
+                              "--no-dashboard", "--scheduler-file", str(sf)],
+                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    worker = None
+    try:
+        for _ in range(100):
+            if sf.exists() and sf.stat().st_size:
+                break
+            time.sleep(0.1)
+        addr = json.loads(sf.read_text())["address"]
+        env = dict(os.environ, PYTHONPATH=str(fake))
+        worker = subprocess.Popen([str(BIN / "dask"), "worker", addr, "--nthreads", "1",
+                                   "--no-nanny", "--no-dashboard"], env=env,
+                                  stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        r = subprocess.run([str(BIN / "screwerr"), "run", str(PUMA), "--out",
+                            str(tmp_path / "o"), "--samples", "1000", "--scheduler", addr],
+                           capture_output=True, text=True, timeout=120)
+        assert r.returncode == 2, r.stderr
+        assert "do not run screwerr" in r.stderr and "screwerr 0.0-other" in r.stderr
+        assert not (tmp_path / "o").exists()
+    finally:
+        for p in (worker, sched):
+            if p is not None:
+                p.kill()
+                p.wait()

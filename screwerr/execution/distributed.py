@@ -222,6 +222,11 @@ class DaskExecutor:
             raise InputError(f"the Dask scheduler at {address} (from {self.source}) has "
                              f"no workers after {WORKER_WAIT_S:g} s; start some with "
                              f"'dask worker {address}'") from None
+        try:
+            _check_workers(client, address)
+        except BaseException:
+            client.close()
+            raise
         return client
 
     def _close_cluster(self) -> None:
@@ -392,6 +397,32 @@ class DaskExecutor:
             "compute_s_per_task": round(s["compute_s"] / n, 4),
             "client_merge_s_per_task": round(s["merge_s"] / n, 5),
             "workers_used": len(s["workers"])}
+
+
+def _screwerr_version() -> str:
+    """On a worker: its screwerr's version ('' when screwerr does not import there)."""
+    try:
+        import screwerr
+
+        return screwerr.__version__
+    except Exception:
+        return ""
+
+
+def _check_workers(client, address: str) -> None:
+    """Every worker of a running cluster must run this screwerr (the plan and the
+    kernels travel as references to its code): InputError naming those that do not."""
+    from screwerr import __version__
+
+    found = client.run(_screwerr_version)
+    bad = {w: v for w, v in found.items() if v != __version__}
+    if bad:
+        listed = ", ".join(f"{w} ({'no screwerr' if not v else 'screwerr ' + v})"
+                           for w, v in sorted(bad.items())[:5])
+        more = f" and {len(bad) - 5} more" if len(bad) > 5 else ""
+        raise InputError(f"workers of the Dask cluster at {address} do not run screwerr "
+                         f"{__version__} as this client does: {listed}{more}; install "
+                         f"the same version there")
 
 
 def _worker_name() -> str:
