@@ -383,3 +383,29 @@ def test_a_set_that_saw_only_zeros_merges_into_a_wide_range():
     client.fold(PoseStats(**one.params).scan(z, start=0))
     client.fold(PoseStats(**one.params).scan(w, start=100))
     assert_same(client, snapshot(one))
+
+
+@pytest.mark.parametrize("group", [1, 3, 7, 100])
+def test_extremes_reduced_elsewhere_fold_to_the_same_bits(group):
+    """reduce_extremes / fold_reduced (a worker's summaries without min and max, and one
+    reduced pair): the same bits as folding every summary, with signed zeros, NaN and
+    inf, poses without values in some blocks and one never valid."""
+    x, valid, blocks = awkward(3)
+    kw = params(exact=False)
+    one, two = PoseStats(**kw), PoseStats(**kw)
+    sums = []
+    for a, b in blocks:
+        sm = one.scan(x[a:b], valid[a:b], start=a)
+        one.fold(sm)
+        sums.append(two.scan(x[a:b], valid[a:b], start=a))
+    for i in range(0, len(sums), group):
+        reduced, mn, mx = PoseStats.reduce_extremes(
+            pickle.loads(pickle.dumps(sums[i:i + group])))
+        assert all(s.min is None and s.max is None for s in reduced)
+        two.fold_reduced(reduced, mn, mx)
+    for name in ("_min", "_max", "_s1", "_s2", "_shift", "_count"):
+        a, b = getattr(one, name), getattr(two, name)
+        assert a.tobytes() == b.tobytes(), name          # signed zeros included
+    ra, rb = one.result(), two.result()
+    for k in ra:
+        np.testing.assert_array_equal(ra[k], rb[k], err_msg=k)

@@ -1387,6 +1387,42 @@ class PoseStats:
                     summary.s2, summary.min, summary.max)
         self._rows += summary.n
 
+    @staticmethod
+    def reduce_extremes(summaries: Sequence[BlockSummary]) -> tuple[BlockSummary, ...]:
+        """For another process: ``summaries`` (consecutive, in row order) without their
+        min and max, which come whole in one pair ``(min, max)`` ``(P, C)`` reduced in
+        row order by the rule of :meth:`fold` (a value replaces the one held only if it
+        is strictly smaller / larger, from blocks with values at that pose): 40 % fewer
+        bytes. Returns ``(summaries with min and max None, min, max)`` for
+        :meth:`fold_reduced`; folding them gives the bits of folding ``summaries``."""
+        if not summaries:
+            return (), None, None
+        mn = np.full_like(summaries[0].min, np.inf)
+        mx = np.full_like(summaries[0].max, -np.inf)
+        for sm in summaries:
+            has = (sm.count > 0)[:, None]
+            np.copyto(mn, sm.min, where=has & (sm.min < mn))
+            np.copyto(mx, sm.max, where=has & (sm.max > mx))
+        return tuple(sm._replace(min=None, max=None) for sm in summaries), mn, mx
+
+    def fold_reduced(self, summaries: Sequence[BlockSummary], mn: np.ndarray,
+                     mx: np.ndarray) -> None:
+        """Fold what :meth:`reduce_extremes` made of consecutive block summaries: the
+        moments block by block, then their min and max (the same bits as :meth:`fold` of
+        each summary)."""
+        inf = np.full(self._min.shape, np.inf)
+        ninf = np.full(self._max.shape, -np.inf)
+        for sm in summaries:
+            self.fold(sm._replace(min=inf, max=ninf))
+        if summaries:
+            self.fold_extremes(mn, mx)
+
+    def fold_extremes(self, mn: np.ndarray, mx: np.ndarray) -> None:
+        """Fold a min and max ``(P, C)`` of :meth:`reduce_extremes`, after the moments of
+        the blocks they came from and before those of the blocks that follow."""
+        np.copyto(self._min, mn, where=mn < self._min)
+        np.copyto(self._max, mx, where=mx > self._max)
+
     def update(self, block: np.ndarray, valid: np.ndarray | None = None) -> None:
         """Scan and fold the next block (single-threaded use)."""
         self.fold(self.scan(block, valid, start=self._rows))
