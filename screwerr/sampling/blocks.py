@@ -20,6 +20,9 @@ import warnings
 
 import numba as nb
 import numpy as np
+from llvmlite import ir
+from numba.core import types
+from numba.extending import intrinsic
 
 from screwerr.sampling.distributions import Dist
 
@@ -72,15 +75,14 @@ def draw(seed: int, method: str, block_index: int, n: int, table: "ParamTable",
     """Parameters of one block, ``table.ppf(copula.apply(uniforms(...)))``: (n, d).
 
     For independent ``random`` sampling the uniforms are drawn and transformed in one
-    compiled call (numba's binding of the same PCG64 stream: bit for bit the same
-    numbers), so a worker thread takes the GIL once for its block's parameters.
+    compiled call (the same PCG64 stream, compiled: bit for bit the same numbers), so a
+    worker thread takes the GIL once for its block's parameters.
     """
     d = len(table.kinds)
     if method != "random" or copula.groups or d == 0 or n == 0:
         return table.ppf(copula.apply(uniforms(seed, method, block_index, n, d, block=block)))
-    rng = _block_rng(seed, block_index)
     out = np.empty((n, d))
-    _random_ppf(rng, n, d, table.kinds, table.prm, out)
+    _random_ppf(_block_state(seed, block_index), n, d, table.kinds, table.prm, out)
     return out
 
 
@@ -128,28 +130,38 @@ def _ndtri_tail(p, q):
     """Wichura's AS 241 (PPND16) for ``|q| > 0.425``."""
     r = p if q < 0.0 else 1.0 - p
     r = math.sqrt(-math.log(r))
-    if r <= 5.0:
-        r -= 1.6
-        num = (((((((7.74545014278341407640e-4 * r + 2.27238449892691845833e-2) * r
-                    + 2.41780725177450611770e-1) * r + 1.27045825245236838258e0) * r
-                  + 3.64784832476320460504e0) * r + 5.76949722146069140550e0) * r
-                + 4.63033784615654529590e0) * r + 1.42343711074968357734e0)
-        den = (((((((1.05075007164441684324e-9 * r + 5.47593808499534494600e-4) * r
-                    + 1.51986665636164571966e-2) * r + 1.48103976427480074590e-1) * r
-                  + 6.89767334985100004550e-1) * r + 1.67638483018380384940e0) * r
-                + 2.05319162663775882187e0) * r + 1.0)
-    else:
-        r -= 5.0
-        num = (((((((2.01033439929228813265e-7 * r + 2.71155556874348757815e-5) * r
-                    + 1.24266094738807843860e-3) * r + 2.65321895265761230930e-2) * r
-                  + 2.96560571828504891230e-1) * r + 1.78482653991729133580e0) * r
-                + 5.46378491116411436990e0) * r + 6.65790464350110377720e0)
-        den = (((((((2.04426310338993978564e-15 * r + 1.42151175831644588870e-7) * r
-                    + 1.84631831751005468180e-5) * r + 7.86869131145613259100e-4) * r
-                  + 1.48753612908506148525e-2) * r + 1.36929880922735805310e-1) * r
-                + 5.99832206555887937690e-1) * r + 1.0)
-    z = num / den
+    z = _tail_near(r) if r <= 5.0 else _tail_far(r)
     return -z if q < 0.0 else z
+
+
+@nb.njit(cache=True, nogil=True, inline="always", error_model="numpy")
+def _tail_near(r):
+    """AS 241's tail rational for ``r = sqrt(-log(min(p, 1 - p))) <= 5``."""
+    r -= 1.6
+    num = (((((((7.74545014278341407640e-4 * r + 2.27238449892691845833e-2) * r
+                + 2.41780725177450611770e-1) * r + 1.27045825245236838258e0) * r
+              + 3.64784832476320460504e0) * r + 5.76949722146069140550e0) * r
+            + 4.63033784615654529590e0) * r + 1.42343711074968357734e0)
+    den = (((((((1.05075007164441684324e-9 * r + 5.47593808499534494600e-4) * r
+                + 1.51986665636164571966e-2) * r + 1.48103976427480074590e-1) * r
+              + 6.89767334985100004550e-1) * r + 1.67638483018380384940e0) * r
+            + 2.05319162663775882187e0) * r + 1.0)
+    return num / den
+
+
+@nb.njit(cache=True, nogil=True, inline="always", error_model="numpy")
+def _tail_far(r):
+    """AS 241's tail rational for ``r > 5`` (``min(p, 1 - p) < exp(-25)``)."""
+    r -= 5.0
+    num = (((((((2.01033439929228813265e-7 * r + 2.71155556874348757815e-5) * r
+                + 1.24266094738807843860e-3) * r + 2.65321895265761230930e-2) * r
+              + 2.96560571828504891230e-1) * r + 1.78482653991729133580e0) * r
+            + 5.46378491116411436990e0) * r + 6.65790464350110377720e0)
+    den = (((((((2.04426310338993978564e-15 * r + 1.42151175831644588870e-7) * r
+                + 1.84631831751005468180e-5) * r + 7.86869131145613259100e-4) * r
+              + 1.48753612908506148525e-2) * r + 1.36929880922735805310e-1) * r
+            + 5.99832206555887937690e-1) * r + 1.0)
+    return num / den
 
 
 @nb.njit(cache=True, nogil=True, inline="always", error_model="numpy")
@@ -163,9 +175,19 @@ def _ndtri(p):
 
 @nb.njit(cache=True, nogil=True, error_model="numpy")
 def _ndtri_into(p, z, idx):
-    """``z[i] = _ndtri(p[i])``: the central branch for all in one vectorised pass (the
-    tails computed with ``q = 0``), then the tails (about 15 %) one by one."""
+    """``z[i] = _ndtri(p[i])`` (see :func:`_ndtri_work`)."""
     n = p.shape[0]
+    _ndtri_work(p, z, idx, np.empty(n), np.empty(n), n)
+
+
+@nb.njit(cache=True, nogil=True, error_model="numpy")
+def _ndtri_work(p, z, idx, t, w, n):
+    """``z[i] = _ndtri(p[i])``, bit for bit: the central branch for all in one vectorised
+    pass (the tails computed with ``q = 0``), then the tails (about 15 %) gathered: their
+    logarithms one by one (libm), the square roots and the ``r <= 5`` rational in
+    vectorised passes, the rare ``r > 5`` one by one; the same operations on the same
+    values as :func:`_ndtri_tail`. Values ``0 .. n-1`` of ``p``; ``idx`` (int64), ``t``
+    and ``w``: work arrays of at least ``n``."""
     for i in range(n):
         q = p[i] - 0.5
         z[i] = _ndtri_central(q if abs(q) <= 0.425 else 0.0)
@@ -174,56 +196,173 @@ def _ndtri_into(p, z, idx):
         idx[m] = i
         m += abs(p[i] - 0.5) > 0.425
     for k in range(m):
+        pk = p[idx[k]]
+        t[k] = math.log(pk if pk - 0.5 < 0.0 else 1.0 - pk)
+    for k in range(m):
+        t[k] = math.sqrt(-t[k])
+    for k in range(m):                 # r <= 5 for all (vectorised), the others below
+        w[k] = _tail_near(t[k])
+    for k in range(m):
         i = idx[k]
-        z[i] = _ndtri_tail(p[i], p[i] - 0.5)
+        r = t[k]
+        v = w[k] if r <= 5.0 else _tail_far(r)
+        z[i] = -v if p[i] - 0.5 < 0.0 else v
+
+
+_TILE = 64       # rows of a tile of :func:`_ppf_table` (its columns: 64 x d, in L1)
 
 
 @nb.njit(cache=True, nogil=True, error_model="numpy")
 def _ppf_table(u, kinds, prm, out):
-    """out[:, j] = F_j^-1(u[:, j]) for every parameter j (see ParamTable)."""
+    """out[:, j] = F_j^-1(u[:, j]) for every parameter j (see ParamTable).
+
+    By tiles of ``_TILE`` rows: the tile transposed into ``buf`` (d, rows), so that each
+    column's passes run over contiguous values (vectorised), the values computed in
+    place, the tile transposed back; per value the same operations as column by column.
+    """
     n, d = u.shape
-    col = np.empty(n)
-    z = np.empty(n)
-    idx = np.empty(n, np.int64)
-    for j in range(d):
-        k = kinds[j]
-        a = prm[j, 0]; b = prm[j, 1]; c = prm[j, 2]; e = prm[j, 3]
-        lo = prm[j, 4]; hi = prm[j, 5]
-        if k == _NORMAL:
-            for i in range(n):
-                col[i] = u[i, j]
-            _ndtri_into(col, z, idx)
-            for i in range(n):
-                out[i, j] = a + b * z[i]
-        elif k == _TRUNCNORMAL:
-            for i in range(n):
-                col[i] = c + u[i, j] * (e - c)
-            _ndtri_into(col, z, idx)
-            for i in range(n):
-                out[i, j] = min(max(a + b * z[i], lo), hi)
-        else:
-            for i in range(n):
-                x = u[i, j]
-                if k == _FIXED:
-                    v = a
-                elif k == _UNIFORM:
-                    v = lo + (hi - lo) * x
-                else:
-                    h = 0.5 * (hi - lo)
+    R = min(_TILE, n)
+    buf = np.empty((d, R + 8))    # rows 72 doubles apart: no cache-set conflicts
+    col = np.empty(R)
+    z = np.empty(R)
+    idx = np.empty(R, np.int64)
+    t = np.empty(R)
+    w = np.empty(R)
+    for i0 in range(0, n, R):
+        m = min(R, n - i0)
+        for i in range(m):
+            for j in range(d):
+                buf[j, i] = u[i0 + i, j]
+        for j in range(d):
+            k = kinds[j]
+            a = prm[j, 0]; b = prm[j, 1]; c = prm[j, 2]; e = prm[j, 3]
+            lo = prm[j, 4]; hi = prm[j, 5]
+            if k == _NORMAL:
+                for i in range(m):
+                    col[i] = buf[j, i]
+                _ndtri_work(col, z, idx, t, w, m)
+                for i in range(m):
+                    buf[j, i] = a + b * z[i]
+            elif k == _TRUNCNORMAL:
+                for i in range(m):
+                    col[i] = c + buf[j, i] * (e - c)
+                _ndtri_work(col, z, idx, t, w, m)
+                for i in range(m):
+                    buf[j, i] = min(max(a + b * z[i], lo), hi)
+            elif k == _FIXED:
+                for i in range(m):
+                    buf[j, i] = a
+            elif k == _UNIFORM:
+                for i in range(m):
+                    buf[j, i] = lo + (hi - lo) * buf[j, i]
+            else:
+                h = 0.5 * (hi - lo)
+                for i in range(m):
+                    x = buf[j, i]
                     if x < 0.5:
                         v = a - h + h * math.sqrt(2.0 * x)
                     else:
                         v = a + h - h * math.sqrt(2.0 * (1.0 - x))
-                out[i, j] = v
+                    buf[j, i] = v
+        for i in range(m):
+            for j in range(d):
+                out[i0 + i, j] = buf[j, i]
+
+
+# -- numpy's PCG64 stream, compiled --------------------------------------------------
+# A 128-bit LCG, state -> M state + inc (mod 2**128), each step's new state giving one
+# 64-bit output by XSL-RR and one double as (out >> 11) * 2**-53: numpy's pcg64.h
+# (pcg_setseq_128_xsl_rr_64, pcg64_next_double). Exact integer arithmetic: the same
+# numbers as ``Generator(PCG64(...)).random``, bit for bit (tests check it).
+_M_HI = np.uint64(0x2360ED051FC65DA4)       # PCG_DEFAULT_MULTIPLIER_128
+_M_LO = np.uint64(0x4385DF649FCCF645)
+_MASK64 = (1 << 64) - 1
+
+
+@intrinsic
+def _umulhi(typingctx, a, b):
+    """The high 64 bits of the 128-bit product of two uint64 (one ``mul``)."""
+    def codegen(context, builder, signature, args):
+        i128 = ir.IntType(128)
+        prod = builder.mul(builder.zext(args[0], i128), builder.zext(args[1], i128))
+        return builder.trunc(builder.lshr(prod, ir.Constant(i128, 64)), ir.IntType(64))
+    return types.uint64(types.uint64, types.uint64), codegen
 
 
 @nb.njit(cache=True, nogil=True)
-def _random_ppf(rng, n, d, kinds, prm, out):
-    """:func:`uniforms` (``random``) then :func:`_ppf_table`, in one call."""
-    u = rng.random((n, d))
-    for i in range(n):
-        for j in range(d):
-            u[i, j] = min(max(u[i, j], _TINY), 1.0 - _TINY)
+def _mul128(ahi, alo, bhi, blo):
+    """``a b mod 2**128`` of (hi, lo) uint64 pairs."""
+    return _umulhi(alo, blo) + alo * bhi + ahi * blo, alo * blo
+
+
+@nb.njit(cache=True, nogil=True)
+def _lcg(hi, lo, ahi, alo, chi, clo):
+    """``a x + c mod 2**128`` of (hi, lo) uint64 pairs."""
+    phi, plo = _mul128(hi, lo, ahi, alo)
+    lo = plo + clo
+    return phi + chi + np.uint64(lo < plo), lo
+
+
+@nb.njit(cache=True, nogil=True)
+def _pcg_double(hi, lo):
+    """The double that numpy's PCG64 gives for a (new) state: XSL-RR, then
+    ``(out >> 11) * 2**-53`` (53 bits: exact through int64)."""
+    x = hi ^ lo
+    rot = hi >> np.uint64(58)
+    x = (x >> rot) | (x << ((np.uint64(64) - rot) & np.uint64(63)))
+    return np.float64(np.int64(x >> np.uint64(11))) * (1.0 / 9007199254740992.0)
+
+
+def _block_state(seed: int, block_index: int) -> np.ndarray:
+    """The PCG64 state of :func:`_block_rng` as uint64 (state hi, lo, inc hi, lo)."""
+    st = np.random.PCG64(np.random.SeedSequence(seed, spawn_key=(block_index,))).state
+    s, inc = st["state"]["state"], st["state"]["inc"]
+    return np.array([s >> 64, s & _MASK64, inc >> 64, inc & _MASK64], np.uint64)
+
+
+@nb.njit(cache=True, nogil=True)
+def _pcg64_clipped(st, u):
+    """``u[k]`` (1-D): the next ``u.size`` doubles of the PCG64 stream at state ``st``
+    (:func:`_block_state`), clipped to ``[_TINY, 1 - _TINY]`` as :func:`uniforms` does.
+    Four lanes side by side (the states after k+1 .. k+4 steps, each stepped by ``A =
+    M**4`` and ``C = (M**3 + M**2 + M + 1) inc``): the multiplications of four steps
+    overlap."""
+    ihi, ilo = st[2], st[3]
+    h0, l0 = _lcg(st[0], st[1], _M_HI, _M_LO, ihi, ilo)
+    h1, l1 = _lcg(h0, l0, _M_HI, _M_LO, ihi, ilo)
+    h2, l2 = _lcg(h1, l1, _M_HI, _M_LO, ihi, ilo)
+    h3, l3 = _lcg(h2, l2, _M_HI, _M_LO, ihi, ilo)
+    ahi, alo, chi, clo = _M_HI, _M_LO, ihi, ilo
+    for _ in range(3):
+        chi, clo = _lcg(chi, clo, _M_HI, _M_LO, ihi, ilo)
+        ahi, alo = _mul128(ahi, alo, _M_HI, _M_LO)
+    lo_clip, hi_clip = _TINY, 1.0 - _TINY
+    N = u.shape[0]
+    k = 0
+    while k + 4 <= N:
+        u[k] = min(max(_pcg_double(h0, l0), lo_clip), hi_clip)
+        u[k + 1] = min(max(_pcg_double(h1, l1), lo_clip), hi_clip)
+        u[k + 2] = min(max(_pcg_double(h2, l2), lo_clip), hi_clip)
+        u[k + 3] = min(max(_pcg_double(h3, l3), lo_clip), hi_clip)
+        h0, l0 = _lcg(h0, l0, ahi, alo, chi, clo)
+        h1, l1 = _lcg(h1, l1, ahi, alo, chi, clo)
+        h2, l2 = _lcg(h2, l2, ahi, alo, chi, clo)
+        h3, l3 = _lcg(h3, l3, ahi, alo, chi, clo)
+        k += 4
+    if k < N:
+        u[k] = min(max(_pcg_double(h0, l0), lo_clip), hi_clip)
+    if k + 1 < N:
+        u[k + 1] = min(max(_pcg_double(h1, l1), lo_clip), hi_clip)
+    if k + 2 < N:
+        u[k + 2] = min(max(_pcg_double(h2, l2), lo_clip), hi_clip)
+
+
+@nb.njit(cache=True, nogil=True)
+def _random_ppf(st, n, d, kinds, prm, out):
+    """:func:`uniforms` (``random``, the stream of state ``st``: :func:`_block_state`)
+    then :func:`_ppf_table`, in one call."""
+    u = np.empty((n, d))
+    _pcg64_clipped(st, u.reshape(n * d))
     _ppf_table(u, kinds, prm, out)
 
 

@@ -19,9 +19,11 @@ Delta arm's length error moves the elbows of both rods of its parallelogram — 
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 
 from screwerr.sampling.distributions import Dist
 from screwerr.model.mechanisms.limbs import SCREW6, ParallelMechanism, Target
@@ -44,6 +46,30 @@ def _retarget(targets: list[Target], xi: np.ndarray) -> list[Target]:
     return [Target(t.limb, t.slot, xi) for t in targets]
 
 
+@njit(cache=True, nogil=True)
+def _ball_offsets(x, radii, contact, cb, out):  # pragma: no cover
+    """Ball centre offsets (:meth:`BallClearanceSource.screw_coords`): ``x`` (S, k B)
+    with k = 2 (contact: z, phi) or 3 (z, phi, s), ``cb`` (S, B) ``cbrt(s)`` (unused in
+    contact), ``out`` (S, 3 B). Per value the operations of the numpy version: ``r =
+    radius * 1`` (contact) or ``radius * cbrt(s)``, ``rho = sqrt(maximum(1 - z z, 0))``
+    (NaN kept), then ``(r rho) cos phi``, ``(r rho) sin phi``, ``r z``; libm's cos and
+    sin, which numpy's float64 cos and sin are too."""
+    S, nb = out.shape[0], radii.shape[0]
+    k = 2 if contact else 3
+    for s in range(S):
+        for b in range(nb):
+            z = x[s, k * b]
+            phi = x[s, k * b + 1]
+            r = radii[b] * 1.0 if contact else radii[b] * cb[s, b]
+            t = 1.0 - z * z
+            if not (t >= 0.0 or t != t):              # np.maximum(t, 0.0)
+                t = 0.0
+            rr = r * math.sqrt(t)
+            out[s, 3 * b] = rr * math.cos(phi)
+            out[s, 3 * b + 1] = rr * math.sin(phi)
+            out[s, 3 * b + 2] = r * z
+
+
 class BallClearanceSource(Source):
     """Ball clearance: per ball (z, phi[, s]) -> the centre offset (3 coordinates)."""
 
@@ -54,15 +80,18 @@ class BallClearanceSource(Source):
         return 2 if self.contact else 3
 
     def screw_coords(self, x: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
+        """``(z, phi[, s])`` per ball -> ``r (rho cos phi, rho sin phi, z)``, ``rho =
+        sqrt(max(1 - z^2, 0))``, ``r`` the radius (contact) or ``radius * cbrt(s)``: one
+        compiled pass (:func:`_ball_offsets`), the operations of the numpy expressions
+        it replaced in their order; ``cbrt`` stays numpy's (its SIMD version differs
+        from libm's in the last bit)."""
         k = self._per()
-        z, phi = x[:, 0::k], x[:, 1::k]
-        r = self.radii[None, :] * (np.ones_like(z) if self.contact else np.cbrt(x[:, 2::k]))
-        rho = np.sqrt(np.maximum(1.0 - z * z, 0.0))
         if out is None:
-            out = np.empty((x.shape[0], 3 * z.shape[1]))
-        out[:, 0::3] = r * rho * np.cos(phi)
-        out[:, 1::3] = r * rho * np.sin(phi)
-        out[:, 2::3] = r * z
+            out = np.empty((x.shape[0], 3 * (x.shape[1] // k)))
+        if x.dtype != np.float64:
+            x = x.astype(np.float64)
+        cb = x[:, :0] if self.contact else np.cbrt(x[:, 2::k])
+        _ball_offsets(x, np.asarray(self.radii, np.float64), self.contact, cb, out)
         return out
 
     def screw_moments(self) -> tuple[np.ndarray, np.ndarray]:
