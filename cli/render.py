@@ -385,8 +385,9 @@ def _run_summary(rec: _Rec, out_dir: str | None, emit) -> None:
     ex = rec._v.get("execution")
     if isinstance(ex, dict) and ex.get("tasks"):
         emit(f"ran on the Dask cluster at {escape(str(ex.get('scheduler')))}: "
-             f"{ex.get('tasks')} tasks on {ex.get('workers_used')} of "
-             f"{ex.get('cluster_workers')} workers")
+             f"{ex.get('tasks')} task{'s' * (ex.get('tasks') != 1)} on "
+             f"{ex.get('workers_used')} of {ex.get('cluster_workers')} "
+             f"worker{'s' * (ex.get('cluster_workers') != 1)}")
 
 
 def contributors(contrib: dict | None, top: int = 5, emit=None) -> None:

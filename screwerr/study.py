@@ -203,7 +203,9 @@ def resolve_scheduler(cfg, flag: str | None) -> tuple[str | None, str]:
             return None, ""
     problem = scheduler_problem(value)
     if problem:
-        raise InputError(f"{where}: {problem}")
+        hint = ("; unset it to run in-process" if where.startswith("the environment")
+                else "")
+        raise InputError(f"{where}: {problem}{hint}")
     return value.strip(), where
 
 
@@ -280,9 +282,11 @@ def run(plan: Plan, *, workers: int = 1,
     this plan), else one made for this run and closed at its end."""
     from screwerr.results.transaction import environment_error, is_environment_error
 
-    check_resources(plan, workers if plan.scheduler in (None, "local") else 1)
     own = None
     try:
+        # in the try: a sweep's executor has queued this plan's tasks, which a refusal
+        # must release (else they fill the window and the next point finds none)
+        check_resources(plan, workers if plan.scheduler in (None, "local") else 1)
         if plan.scheduler is not None and executor is None:
             from screwerr.execution.distributed import DaskExecutor
 

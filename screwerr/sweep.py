@@ -174,6 +174,8 @@ def _sweep_points(base, points, rd, workers, progress, notify, executor, check_t
         plan.out_dir = rd.stage / final.name
         t0 = time.perf_counter()
         rec, code, error = _run_point(plan, workers, notify, executor)
+        if executor is not None:            # whatever the point left of its tasks
+            executor.release(plan)
         seconds = time.perf_counter() - t0
         status = ("error" if error is not None else "passed" if code == 0
                   else "failed")

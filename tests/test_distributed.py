@@ -477,3 +477,149 @@ def test_workers_of_another_screwerr_are_refused(tmp_path):
             if p is not None:
                 p.kill()
                 p.wait()
+
+
+# -- a hostile user's findings ---------------------------------------------------------
+def test_a_port_that_does_not_speak_dask_is_exit_2_within_the_timeout(tmp_path):
+    """A port that accepts connections and never answers (an HTTP server, the
+    dashboard's port): Dask's Client waits for the handshake forever (its connect timeout
+    does not cover it); screwerr's probe gives exit 2 naming the address in time."""
+    import threading
+
+    srv = socket.socket()
+    srv.bind(("127.0.0.1", 0))
+    srv.listen(8)
+    conns, stop = [], threading.Event()
+
+    def accept():
+        srv.settimeout(0.2)
+        while not stop.is_set():
+            try:
+                conns.append(srv.accept()[0])         # accepted, never answered
+            except OSError:
+                pass
+    t = threading.Thread(target=accept, daemon=True)
+    t.start()
+    addr = f"tcp://127.0.0.1:{srv.getsockname()[1]}"
+    env = dict(os.environ, DASK_DISTRIBUTED__COMM__TIMEOUTS__CONNECT="2s")
+    try:
+        t0 = time.monotonic()
+        r = subprocess.run([str(BIN / "screwerr"), "run", str(PUMA), "--out",
+                            str(tmp_path / "o"), "--samples", "500", "--scheduler", addr],
+                           capture_output=True, text=True, env=env, timeout=120)
+        assert r.returncode == 2, r.stderr
+        assert f"cannot reach the Dask scheduler at {addr}" in r.stderr
+        assert "did not answer as a Dask scheduler" in r.stderr
+        assert "Traceback" not in r.stderr and time.monotonic() - t0 < 60
+        assert list(tmp_path.iterdir()) == []
+    finally:
+        stop.set()
+        t.join()
+        for c in conns:
+            c.close()
+        srv.close()
+    # an inproc:// address can only name a scheduler inside this same process
+    r = invoke("run", PUMA, "--out", tmp_path / "o", "--scheduler", "inproc://x")
+    assert r.exit_code == 2 and "inside this same Python process" in r.output, r.output
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_huge_sample_counts_start_at_once_with_little_client_memory(tmp_path, cluster):
+    """1e12 samples are millions of tasks: they are made on demand (the list of them
+    took 1.2 GB of the client and seconds), and released they leave nothing on the
+    scheduler."""
+    import tracemalloc
+
+    from screwerr.config import load_config
+    from screwerr.execution.distributed import DaskExecutor
+    from screwerr.study import _rounds, prepare
+
+    plan = prepare(load_config(PUMA), samples=10**12, out=tmp_path / "o",
+                   scheduler=cluster)
+    with DaskExecutor(cluster, source="test") as ex:
+        t0 = time.perf_counter()
+        tracemalloc.start()
+        ex.expect(plan, _rounds(plan))
+        ex._submit_more()
+        peak = tracemalloc.get_traced_memory()[1]
+        tracemalloc.stop()
+        job = ex._jobs[plan.token]
+        assert len(job.tasks) > 2_000_000 and len(job.futures) == ex.window
+        assert time.perf_counter() - t0 < 10 and peak < 20e6, peak
+        assert job.tasks[len(job.tasks) - 1][1] == -(-10**12 // 1024)
+        assert job.tasks.within(_rounds(plan)[0]) == range(len(job.tasks))
+        ex.release(plan)
+        t0 = time.monotonic()
+        while _screwerr_tasks(ex.client) and time.monotonic() - t0 < 30:
+            time.sleep(0.1)
+        assert _screwerr_tasks(ex.client) == {}
+
+
+def test_auto_samples_stopping_early_leaves_no_task_and_records_the_tasks_run(
+        tmp_path, cluster):
+    """samples: auto that reaches its precision in the first round cancels the tasks
+    queued up to max_samples; run.json's blocks_per_task is that of the tasks run."""
+    from screwerr.config import load_config
+    from screwerr.execution.distributed import DaskExecutor
+    from screwerr.study import prepare, run
+
+    cfg = load_config(PUMA, ["sampling.samples=auto", "sampling.max_samples=5000000",
+                             "sampling.precision={dpos_mm: 0.05}"])
+    plan = prepare(cfg, out=tmp_path / "o", scheduler=cluster)
+    with DaskExecutor(cluster, source="test") as ex:
+        rec = run(plan, executor=ex)
+        assert rec["samples"] == 8 * 1024 and rec["auto_samples"]["reached"]
+        assert rec["execution"]["blocks_per_task"] * rec["execution"]["tasks"] == 8
+        t0 = time.monotonic()
+        while _screwerr_tasks(ex.client) and time.monotonic() - t0 < 30:
+            time.sleep(0.1)
+        assert _screwerr_tasks(ex.client) == {}
+
+
+@pytest.mark.parametrize("when", ["start-up", "mid-run"])
+def test_ctrl_c_at_a_terminal_on_a_local_cluster_is_one_line(tmp_path, when):
+    """Ctrl-C at a terminal signals the whole process group: the workers of
+    --scheduler local (which inherit SIGINT blocked) stay quiet, the client closes the
+    cluster and exits 130 with its one line, during the cluster's start-up as mid-run;
+    no process is left."""
+    psutil = pytest.importorskip("psutil")
+    proc = subprocess.Popen([str(BIN / "screwerr"), "run", str(PUMA), "--out",
+                             str(tmp_path / "o"), "--samples", "3000000", "--scheduler",
+                             "local", "--workers", "2"],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            start_new_session=True)
+    me, kids, t0 = psutil.Process(proc.pid), set(), time.monotonic()
+    while time.monotonic() - t0 < 120:
+        assert proc.poll() is None, proc.communicate()
+        kids |= set(me.children(recursive=True))
+        if len(kids) >= 2:                             # worker processes starting
+            break
+        time.sleep(0.05)
+    if when == "mid-run":
+        time.sleep(6.0)
+        kids |= set(me.children(recursive=True))
+    os.killpg(proc.pid, signal.SIGINT)
+    out, err = proc.communicate(timeout=120)
+    assert proc.returncode == 130, err
+    assert "Traceback" not in err and "KeyboardInterrupt" not in err, err
+    assert err.strip().startswith("error: interrupted (SIGINT)"), err
+    assert list(tmp_path.iterdir()) == []
+    time.sleep(1.0)
+    assert not [k for k in kids if k.is_running() and k.status() != psutil.STATUS_ZOMBIE]
+
+
+def test_a_sweep_point_refused_at_run_time_releases_its_tasks(tmp_path, cluster):
+    """Point 1 is refused when it runs (its full cloud cannot fit on the disk) after its
+    tasks were queued with every point's: they are released, so point 2 still runs
+    (it failed with 'no task of the run is in flight', exit 3)."""
+    r = invoke("sweep", ROOT / "configs" / "fits-study.yaml", "--out", tmp_path / "sw",
+               "--scheduler", cluster, "--set",
+               'sweep={mode: zip, keys: {sampling.samples: [200, 1000000000, 300], '
+               'output.cloud.samples: [10, all, 10]}}')
+    assert r.exit_code == 2, r.output
+    df = pd.read_parquet(tmp_path / "sw" / "sweep.parquet")
+    assert list(df["exit_code"])[1] == 2 and "GiB" in df.loc[1, "error"]
+    assert df.loc[0, "exit_code"] in (0, 1) and df.loc[2, "exit_code"] in (0, 1), \
+        df.loc[2, "error"]
+    assert (tmp_path / "sw" / "point-002" / "run.json").is_file()
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["sw"]      # no spool left

@@ -320,7 +320,8 @@ NonNegInt = Annotated[int, PlainValidator(_plain(_int_at_least(0)),
                       _AS_INT]
 Text = Annotated[str, PlainValidator(_plain(_name), json_schema_input_type=str), _AS_STR]
 
-SCHEDULER_PATTERN = (r"^(local|inproc://.+|((tcp|tls|ws|wss|ucx)://)?[^\s:/]+:[0-9]{1,5})$")
+SCHEDULER_PATTERN = (r"^(local|inproc://.+|((tcp|tls|ws|wss|ucx)://)?"
+                     r"(\[[0-9A-Fa-f:.]+\]|[^\s:/\[\]]+):[0-9]{1,5})$")
 
 
 def scheduler_problem(value: Any) -> str | None:

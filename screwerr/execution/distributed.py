@@ -23,6 +23,7 @@ interrupt cancels the run's futures and leaves the cluster as it was.
 
 from __future__ import annotations
 
+import contextlib
 import logging
 import math
 import os
@@ -131,12 +132,12 @@ def stats_params(plan) -> dict:
             "n_samples_total": plan.samples}
 
 
-def task_ranges(plan, rounds: list[tuple[int, int]], threads: int) -> list[tuple[int, int]]:
-    """The block ranges of the tasks of ``plan``: within each round (``samples: auto``
-    rounds must end on task edges), ``sampling.batch`` samples each where the config sets
-    it (in whole blocks), else about ``max(TASK_SAMPLE_POSES / poses,
-    TASK_SAMPLES_PER_COLUMN * columns)`` samples, fewer where that leaves fewer than
-    ``TASKS_PER_THREAD`` tasks per thread."""
+def task_ranges(plan, rounds: list[tuple[int, int]], threads: int) -> "TaskList":
+    """The block ranges of the tasks of ``plan`` (a :class:`TaskList`): within each
+    round (``samples: auto`` rounds must end on task edges), ``sampling.batch`` samples
+    each where the config sets it (in whole blocks), else about ``max(TASK_SAMPLE_POSES
+    / poses, TASK_SAMPLES_PER_COLUMN * columns)`` samples, fewer where that leaves fewer
+    than ``TASKS_PER_THREAD`` tasks per thread."""
     P, C, B = plan.propagator.n_poses, len(plan.columns), plan.block_size
     batch = getattr(getattr(getattr(plan, "cfg", None), "sampling", None), "batch", None)
     if batch:
@@ -145,19 +146,69 @@ def task_ranges(plan, rounds: list[tuple[int, int]], threads: int) -> list[tuple
         per = max(1, math.ceil(max(TASK_SAMPLE_POSES / P, TASK_SAMPLES_PER_COLUMN * C)
                                / B))
         balance = True
-    out = []
+    segments = []
     for b0, b1 in rounds:
         nb = b1 - b0
         k = per if not balance else max(
             1, min(per, math.ceil(nb / (TASKS_PER_THREAD * max(threads, 1)))))
-        out += [(a, min(a + k, b1)) for a in range(b0, b1, k)]
-    return out
+        segments.append((b0, b1, k))
+    return TaskList(segments)
+
+
+class TaskList:
+    """The block ranges of a plan's tasks, made on demand from each round's ``(b0, b1,
+    blocks per task)``: a study of 1e12 samples has millions of tasks, which as a list
+    took 1.2 GB of the client's memory and seconds to make. A sequence: ``len``,
+    ``[i]``, iteration, slices; :meth:`within` gives the indexes of a round's tasks."""
+
+    def __init__(self, segments: list[tuple[int, int, int]]) -> None:
+        self._segs, self._firsts, n = [], [], 0     # (b0, b1, k), first task index of each
+        for b0, b1, k in segments:
+            if b1 > b0:
+                self._segs.append((b0, b1, k))
+                self._firsts.append(n)
+                n += -(-(b1 - b0) // k)
+        self._n = n
+
+    def __len__(self) -> int:
+        return self._n
+
+    def __getitem__(self, i):
+        if isinstance(i, slice):
+            return [self[j] for j in range(*i.indices(self._n))]
+        if i < 0:
+            i += self._n
+        if not 0 <= i < self._n:
+            raise IndexError(i)
+        import bisect
+
+        s = bisect.bisect_right(self._firsts, i) - 1
+        b0, b1, k = self._segs[s]
+        a = b0 + (i - self._firsts[s]) * k
+        return a, min(a + k, b1)
+
+    def __iter__(self):
+        for b0, b1, k in self._segs:
+            for a in range(b0, b1, k):
+                yield a, min(a + k, b1)
+
+    def within(self, rng: tuple[int, int]) -> range:
+        """The indexes of the tasks whose blocks lie in ``rng`` (contiguous: tasks run
+        in block order)."""
+        import bisect
+
+        lo = bisect.bisect_left(self, rng[0], key=lambda t: t[0])
+        hi = bisect.bisect_right(self, rng[1], key=lambda t: t[1])
+        return range(lo, max(lo, hi))
+
+    def max_blocks(self) -> int:
+        return max((min(k, b1 - b0) for b0, b1, k in self._segs), default=0)
 
 
 @dataclass
 class _Job:
     plan: Any
-    tasks: list[tuple[int, int]]
+    tasks: TaskList
     stage: str | None
     key: str = ""                                   # prefix of its tasks' Dask keys
     plan_future: Any = None
@@ -166,7 +217,7 @@ class _Job:
     next_fold: int = 0
     stats: dict = field(default_factory=lambda: {"tasks": 0, "bytes": 0,
                                                  "compute_s": 0.0, "merge_s": 0.0,
-                                                 "workers": set()})
+                                                 "workers": set(), "blocks": 0})
 
 
 class DaskExecutor:
@@ -183,7 +234,8 @@ class DaskExecutor:
         self.threads = max(1, sum(self.client.nthreads().values()))
         self.window = window or max(4, 3 * self.threads)
         self._jobs: dict[str, _Job] = {}
-        self._stream: list[tuple[str, int]] = []    # (job, task index) not yet submitted
+        # [job token, next task index, end] runs of tasks not yet submitted, in order
+        self._stream: list[list] = []
         self._in_flight = 0
         self._runs = 0
 
@@ -198,26 +250,50 @@ class DaskExecutor:
 
         logging.getLogger("distributed").setLevel(logging.ERROR)
         if address == "local":
-            try:
-                self.cluster = distributed.LocalCluster(
-                    n_workers=max(1, workers), threads_per_worker=1, processes=True,
-                    dashboard_address=":0", silence_logs=logging.ERROR)
-                return distributed.Client(self.cluster)
-            except Exception as exc:
+            with _sigint_held() as interrupted:
+                try:
+                    self.cluster = distributed.LocalCluster(
+                        n_workers=max(1, workers), threads_per_worker=1, processes=True,
+                        dashboard_address=":0", silence_logs=logging.ERROR)
+                    client = distributed.Client(self.cluster)
+                except Exception as exc:
+                    self._close_cluster()
+                    if interrupted:               # it failed because of the Ctrl-C
+                        raise KeyboardInterrupt from None
+                    raise InputError(f"could not start a local Dask cluster of "
+                                     f"{workers} worker process(es): {exc}") from None
+                except BaseException:
+                    self._close_cluster()
+                    raise
+            if interrupted:                   # Ctrl-C during the start: now it is up
+                client.close()
                 self._close_cluster()
-                raise InputError(f"could not start a local Dask cluster of {workers} "
-                                 f"worker process(es): {exc}") from None
+                raise KeyboardInterrupt
+            return client
         # Dask's own setting, where the user made one; else ours (Dask's 30 s is long
         # to learn of a typing error)
         timeout = (os.environ.get("DASK_DISTRIBUTED__COMM__TIMEOUTS__CONNECT")
                    or f"{CONNECT_TIMEOUT_S:g}s")
         try:
+            from dask.utils import parse_timedelta
+
+            timeout_s = float(parse_timedelta(timeout, default="seconds"))
+        except (ValueError, KeyError, TypeError):
+            raise InputError(f"the environment variable "
+                             f"DASK_DISTRIBUTED__COMM__TIMEOUTS__CONNECT: expected a "
+                             f"duration like 10s, got {timeout!r}") from None
+        try:
+            if not address.startswith("inproc://"):
+                _probe(address, timeout_s)
             client = distributed.Client(address, timeout=timeout)
         except Exception as exc:
+            hint = ("an inproc:// address names a scheduler inside this same Python "
+                    "process (a LocalCluster(processes=False)); use tcp://host:port"
+                    if address.startswith("inproc://") else
+                    f"start one with 'dask scheduler' and 'dask worker {address}'")
             raise InputError(
                 f"cannot reach the Dask scheduler at {address} (from {self.source}) "
-                f"within {timeout}: {exc}; start one with 'dask scheduler' and "
-                f"'dask worker {address}', or use --scheduler local") from None
+                f"within {timeout}: {exc}; {hint}, or use --scheduler local") from None
         try:
             client.wait_for_workers(1, timeout=WORKER_WAIT_S)
         except Exception:
@@ -225,6 +301,9 @@ class DaskExecutor:
             raise InputError(f"the Dask scheduler at {address} (from {self.source}) has "
                              f"no workers after {WORKER_WAIT_S:g} s; start some with "
                              f"'dask worker {address}'") from None
+        except BaseException:                            # Ctrl-C while waiting
+            client.close()
+            raise
         try:
             _check_workers(client, address)
         except BaseException:
@@ -278,7 +357,8 @@ class DaskExecutor:
         job = _Job(plan, task_ranges(plan, rounds, self.threads), spool,
                    key=f"screwerr-{plan.token[:12]}-{self._runs}")
         self._jobs[plan.token] = job
-        self._stream += [(plan.token, i) for i in range(len(job.tasks))]
+        if len(job.tasks):
+            self._stream.append([plan.token, 0, len(job.tasks)])
 
     def expects(self, plan) -> bool:
         return getattr(plan, "token", None) in self._jobs
@@ -299,7 +379,11 @@ class DaskExecutor:
 
     def _submit_more(self) -> None:
         while self._stream and self._in_flight < self.window:
-            token, i = self._stream.pop(0)
+            run = self._stream[0]
+            token, i = run[0], run[1]
+            run[1] += 1
+            if run[1] >= run[2]:
+                self._stream.pop(0)
             job = self._jobs[token]
             if job.plan_future is None:
                 job.plan_future = self.client.scatter(job.plan, broadcast=True,
@@ -320,10 +404,10 @@ class DaskExecutor:
         from distributed import as_completed
 
         job = self._jobs[plan.token]
-        want = [i for i, (b0, b1) in enumerate(job.tasks) if rng[0] <= b0 and b1 <= rng[1]]
+        want = job.tasks.within(rng)                 # a range: millions of tasks at 1e12
         if not want:
             return
-        todo, waiting = set(want), set()
+        todo, waiting = len(want), set()
         ac = as_completed()
         shape = (plan.propagator.n_poses, len(plan.columns))
         inf, ninf = np.full(shape, np.inf), np.full(shape, -np.inf)   # no-op extremes
@@ -331,9 +415,9 @@ class DaskExecutor:
         try:
             while todo:
                 self._submit_more()
-                for i in want:
-                    if i in todo and i not in waiting and i in job.futures:
-                        ac.add(job.futures[i])
+                for i, f in job.futures.items():     # at most the window's tasks
+                    if i in want and i not in waiting:
+                        ac.add(f)
                         waiting.add(i)
                 if not waiting:                              # pragma: no cover - a bug
                     raise RuntimeError("no task of the run is in flight")
@@ -343,7 +427,7 @@ class DaskExecutor:
                 del job.futures[i]
                 fut.release()
                 self._in_flight -= 1
-                todo.discard(i)
+                todo -= 1
                 waiting.discard(i)
                 t0 = time.perf_counter()
                 stats.merge(res.stats)
@@ -358,6 +442,7 @@ class DaskExecutor:
                 s["bytes"] += res.nbytes
                 s["compute_s"] += res.compute_s
                 s["workers"].add(res.worker)
+                s["blocks"] = max(s["blocks"], res.b1 - res.b0)
                 done_samples += res.stop - res.start
                 if progress is not None:
                     progress(done_samples, plan.samples)
@@ -399,12 +484,95 @@ class DaskExecutor:
             return {}
         s = job.stats
         n = max(s["tasks"], 1)
-        return {"tasks": s["tasks"], "blocks_per_task": max(
-            (b1 - b0 for b0, b1 in job.tasks), default=0),
+        # the tasks that ran (samples: auto stopped early leaves the larger ones unrun)
+        return {"tasks": s["tasks"], "blocks_per_task": s["blocks"],
             "bytes_per_task": int(s["bytes"] / n),
             "compute_s_per_task": round(s["compute_s"] / n, 4),
             "client_merge_s_per_task": round(s["merge_s"] / n, 5),
             "workers_used": len(s["workers"])}
+
+
+class _NotAScheduler(Exception):
+    pass
+
+
+@contextlib.contextmanager
+def _sigint_held():
+    """While a LocalCluster starts: SIGINT blocked in this thread, so that the threads
+    the cluster starts and the worker processes they spawn inherit it blocked (a Ctrl-C
+    at a terminal goes to the whole process group: each worker printed a
+    KeyboardInterrupt traceback; now only the client gets it, and closes the cluster);
+    in the main thread a first Ctrl-C is held back until the cluster is up (then the
+    caller closes it and raises KeyboardInterrupt; a second one raises at once). Yields
+    a list that is not empty when an interrupt was held back."""
+    import signal
+
+    got: list = []
+    main = threading.current_thread() is threading.main_thread()
+    old = signal.getsignal(signal.SIGINT) if main else None
+
+    def hold(signum, frame):
+        if got:
+            raise KeyboardInterrupt
+        got.append(signum)
+
+    try:         # started now: its start unblocks SIGINT in the thread that starts it
+        from multiprocessing import resource_tracker
+
+        resource_tracker.ensure_running()
+    except Exception:                                    # pragma: no cover
+        pass
+    masks = hasattr(signal, "pthread_sigmask")          # not on Windows
+    if main and old is not None:
+        signal.signal(signal.SIGINT, hold)
+    prev = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT}) if masks else None
+    try:
+        yield got
+    finally:
+        try:
+            if masks:                                    # a held SIGINT: hold() runs
+                signal.pthread_sigmask(signal.SIG_SETMASK, prev)
+        finally:
+            if main and old is not None:
+                signal.signal(signal.SIGINT, old)
+
+
+def _probe(address: str, timeout_s: float) -> None:
+    """Connect to ``address`` and exchange Dask's handshake within ``timeout_s``: Dask
+    bounds the connect by its timeout but not the handshake (dask/distributed#8071), so
+    ``Client()`` at a port that accepts and does not speak Dask (an HTTP server, the
+    dashboard's port) waits forever. Raises what the connection raised, or
+    :class:`_NotAScheduler`; in a thread of its own (the caller may run an event loop)."""
+    import asyncio
+
+    from distributed.comm import connect
+    from distributed.security import Security
+
+    args = Security().get_connection_args("client")
+    out: dict = {}
+
+    async def handshake():
+        comm = await asyncio.wait_for(connect(address, timeout=timeout_s, **args),
+                                      timeout_s)
+        await comm.close()
+
+    def target():
+        try:
+            asyncio.run(handshake())
+        except asyncio.TimeoutError:
+            out["error"] = _NotAScheduler(
+                "something accepts connections there but did not answer as a Dask "
+                "scheduler (another service, or the scheduler's dashboard port?)")
+        except BaseException as exc:
+            out["error"] = exc
+
+    t = threading.Thread(target=target, name="screwerr-dask-probe", daemon=True)
+    t.start()
+    t.join(timeout_s + 5.0)
+    if t.is_alive():                                     # pragma: no cover
+        raise _NotAScheduler("no answer as a Dask scheduler")
+    if "error" in out:
+        raise out["error"]
 
 
 def _screwerr_version() -> str:
