@@ -347,22 +347,27 @@ def test_a_sweep_over_the_scheduler_is_refused(tmp_path):
 
 
 # -- a cluster of processes: faults and interrupts -------------------------------------
+def _start_scheduler(d: Path, env: dict | None = None):
+    """A ``dask scheduler`` process on a free port: (process, its address)."""
+    sf = d / "scheduler.json"
+    proc = subprocess.Popen([str(BIN / "dask"), "scheduler", "--port", "0",
+                             "--no-dashboard", "--scheduler-file", str(sf)],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=env)
+    for _ in range(100):
+        if sf.exists() and sf.stat().st_size:
+            break
+        time.sleep(0.1)
+    return proc, json.loads(sf.read_text())["address"]
+
+
 @pytest.fixture(scope="module")
 def processes(tmp_path_factory):
     """``dask scheduler`` and two ``dask worker`` processes (no nanny: a killed worker
     stays dead), with a client to look at the scheduler."""
     d = tmp_path_factory.mktemp("dask")
-    sf = d / "scheduler.json"
     env = dict(os.environ, DASK_DISTRIBUTED__WORKER__DAEMON="False")
-    procs = [subprocess.Popen([str(BIN / "dask"), "scheduler", "--port", "0",
-                               "--no-dashboard", "--scheduler-file", str(sf)],
-                              stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
-                              env=env)]
-    for _ in range(100):
-        if sf.exists() and sf.stat().st_size:
-            break
-        time.sleep(0.1)
-    addr = json.loads(sf.read_text())["address"]
+    sched, addr = _start_scheduler(d, env)
+    procs = [sched]
     workers = [subprocess.Popen([str(BIN / "dask"), "worker", addr, "--nthreads", "1",
                                  "--no-nanny", "--no-dashboard", "--name", f"w{i}"],
                                 stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
@@ -451,17 +456,9 @@ def test_workers_of_another_screwerr_are_refused(tmp_path):
     fake = tmp_path / "fake"
     (fake / "screwerr").mkdir(parents=True)
     (fake / "screwerr" / "__init__.py").write_text('__version__ = "0.0-other"\n')
-    sf = tmp_path / "scheduler.json"
-    sched = subprocess.Popen([str(BIN / "dask"), "scheduler", "--port", "0",
-                              "--no-dashboard", "--scheduler-file", str(sf)],
-                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    sched, addr = _start_scheduler(tmp_path)
     worker = None
     try:
-        for _ in range(100):
-            if sf.exists() and sf.stat().st_size:
-                break
-            time.sleep(0.1)
-        addr = json.loads(sf.read_text())["address"]
         env = dict(os.environ, PYTHONPATH=str(fake))
         worker = subprocess.Popen([str(BIN / "dask"), "worker", addr, "--nthreads", "1",
                                    "--no-nanny", "--no-dashboard"], env=env,
