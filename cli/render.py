@@ -34,6 +34,10 @@ COLUMN_LABELS = {
     "dx_mm": "dx [mm]", "dy_mm": "dy [mm]", "dz_mm": "dz [mm]", "dpos_mm": "|dp| [mm]",
     "rx_rad": "rx [rad]", "ry_rad": "ry [rad]", "rz_rad": "rz [rad]",
     "drot_rad": "|dr| [rad]",
+    "dx_el_mm": "dx elastic [mm]", "dy_el_mm": "dy elastic [mm]",
+    "dz_el_mm": "dz elastic [mm]", "dpos_el_mm": "|dp| elastic [mm]",
+    "rx_el_rad": "rx elastic [rad]", "ry_el_rad": "ry elastic [rad]",
+    "rz_el_rad": "rz elastic [rad]", "drot_el_rad": "|dr| elastic [rad]",
 }
 
 
@@ -305,6 +309,10 @@ def _run_summary(rec: _Rec, out_dir: str | None, emit) -> None:
     emit(t)
     emit("min: smallest per-pose minimum along the trajectory; p50..max: largest "
               "per-pose value.", style="dim")
+    if "dpos_el_mm" in rec["columns"]:
+        emit("dx .. |dr|: the total error, geometric and elastic; the elastic rows: the "
+             "deflection under load alone", style="dim")
+        elastic_summary(rec, emit)
     q = rec.get("quantiles")
     if q and q["method"] != "exact":
         eb = q["error_bound"]
@@ -388,6 +396,40 @@ def _run_summary(rec: _Rec, out_dir: str | None, emit) -> None:
              f"{ex.get('tasks')} task{'s' * (ex.get('tasks') != 1)} on "
              f"{ex.get('workers_used')} of {ex.get('cluster_workers')} "
              f"worker{'s' * (ex.get('cluster_workers') != 1)}")
+
+
+def elastic_summary(rec: _Rec, emit) -> None:
+    """The elastic budget beside the geometric one, the least stiffness and the largest
+    effort of every actuator."""
+    tm = rec["trajectory_max"]
+    el_p, el_r = tm["dpos_el_mm"]["max"], tm["drot_el_rad"]["max"]
+    emit(f"elastic deflection under load: |dp| up to {fmt(el_p['value'])} mm (pose "
+         f"{el_p['pose']}), |dr| up to {fmt(el_r['value'])} rad (pose {el_r['pose']})")
+    st = rec._v.get("stiffness")
+    if isinstance(st, dict) and st.get("least"):
+        least = st["least"]
+        emit("least stiffness along the trajectory: " + ", ".join(
+            f"k{a} {fmt(least[f'k{a}_N_per_mm']['value'])} N/mm (pose "
+            f"{least[f'k{a}_N_per_mm']['pose']})" for a in "xyz"))
+    ld = rec._v.get("loads")
+    if isinstance(ld, dict) and ld.get("efforts_max"):
+        t = Grid(title="largest effort per drive (what it applies)")
+        for h, j in (("actuator", "left"), ("effort", "right"), ("unit", "left"),
+                     ("at pose", "right"), ("t [s]", "right")):
+            t.add_column(h, justify=j)
+        for c, v in ld["efforts_max"].items():
+            name, unit = (c[4:-4], "N mm") if c.endswith("_Nmm") else (c[2:-2], "N")
+            t.add_row(escape(name), fmt(v["value"]), unit, str(v["pose"]), fmt(v["t_s"]))
+        emit(t)
+    work = (rec._v.get("contributions") or {}).get("el_work")
+    if work:
+        def what(r) -> str:
+            kind = "beam" if "beams" in str(r["source"]) else "drive"
+            return f"{kind} {escape(str(r['parameter']))}"
+
+        emit("where the deflection comes from (share of the compliance work along the "
+             "trajectory): " + ", ".join(f"{what(r)} {100 * r['share']:.0f}%"
+                                         for r in work[:6]))
 
 
 def contributors(contrib: dict | None, top: int = 5, emit=None) -> None:
@@ -518,10 +560,49 @@ def validation(plan, info: dict) -> None:
     for note in _fit_notes([dict(s, fit={"designation": fk[0], "kind": fk[1]})
                             for s, fk in zip(info["sources"], fits) if fk is not None]):
         out.print(note)
+    _mechanics(plan)
     out.print(f"sampling: {plan.samples} samples, method {plan.method}, seed {plan.seed}; "
               f"model {plan.model}; output {plan.out_dir}")
     for c in cfg.checks:
         out.print(f"check: {c.text}")
+
+
+def _mechanics(plan) -> None:
+    """The elastic elements, the least stiffness and the loads of a study with
+    ``loads:`` or ``compliance:``."""
+    mech = plan.mechanics
+    if mech is None:
+        return
+    comp = mech.compliance
+    if comp is not None:
+        t = Grid(title=f"compliance: {len(comp.names)} elastic elements",
+                 caption="every other link and drive rigid, passive joints free")
+        for h in ("element", "kind", "entry"):
+            t.add_column(h)
+        for name, src, c in zip(comp.names, comp.sources, comp.c):
+            t.add_row(escape(name), "beam" if c.shape[-1] == 6 else "drive/joint",
+                      escape(str(src)))
+        out.print(t)
+        k = comp.stiffness_axes()
+        out.print("stiffness at the tool point along the trajectory: " + "; ".join(
+            f"{a} {fmt(float(k[:, j].min()))}..{fmt(float(k[:, j].max()))} {u}"
+            for j, (a, u) in enumerate((("kx", "N/mm"), ("ky", "N/mm"), ("kz", "N/mm"),
+                                        ("krx", "N mm/rad"), ("kry", "N mm/rad"),
+                                        ("krz", "N mm/rad")))))
+    if mech.wrench is not None:
+        import numpy as np
+
+        f = np.linalg.norm(mech.wrench[:, :3], axis=1)
+        rec = mech.loads_record
+        pay = f"payload {fmt(rec.get('payload_mass_kg'))} kg" + (
+            " (random)" if rec.get("random_payload") else "")
+        out.print(f"loads: {pay}; tool force {fmt(float(f.min()))}..{fmt(float(f.max()))}"
+                  f" N along the trajectory; inertial loads "
+                  f"{'on' if rec.get('inertial') else 'off'}")
+        if mech.elastic is not None:
+            d = np.linalg.norm(mech.elastic.d_nominal[:, :3], axis=1)
+            out.print(f"elastic deflection at the nominal load: |dp| up to "
+                      f"{fmt(float(d.max()))} mm")
 
 
 def _parallel_mechanism(plan) -> None:

@@ -26,6 +26,8 @@ writes ``bench.json`` and
 part.  ``--only limbs`` runs every shipped limb mechanism (3-RUPU, gearshift,
 Gough–Stewart, generic Hexa, the seed-003 Delta from ``configs/``) beside the numpy
 Newton solver as its same-run baseline (``bench-limbs.json``, ``bench-limbs.md``).
+``--only loads`` times the Puma run with loads and compliance, and with a random
+payload, against the same run without loads (``bench-loads.json``, ``bench-loads.md``).
 """
 
 from __future__ import annotations
@@ -336,6 +338,75 @@ def limbs_main(args) -> int:
     return 0
 
 
+# -- loads and compliance (issue 10) --------------------------------------------------------
+LOADS = """
+loads:
+  payload: {mass: %s, cog: [0, 0, 60], inertia: [20000, 20000, 8000, 0, 0, 0]}
+  wrench: {force: [0, 0, -50], frame: tool}
+compliance:
+  joints: {all: "2e8 N*mm/rad"}
+  beams:
+    - {links: all, material: {E: "207 GPa", G: "80 GPa"}, section: {tube: {d: 80, t: 6}}}
+"""
+
+
+def _loads_variants(config: str) -> dict[str, str]:
+    """The benchmark config without loads, with deterministic loads and compliance, and
+    with a random payload mass (the same loads)."""
+    return {"no loads": config, "loads + compliance": config + LOADS % "5",
+            "random payload": config + LOADS % '"5 ± 0.5 kg"'}
+
+
+def loads_main(args) -> int:
+    """``--only loads``: the Puma 560 benchmark run (exact and first order, statistics
+    included) without loads, with loads and compliance (the elastic deflection composed
+    into every sample-pose) and with a random payload, at 1e7 sample-poses (1e6 with
+    ``--quick``), measured in one run, interleaved (each repeat times every variant once,
+    so drifts of the VM's speed fall on all alike); the ratio of each to the run without
+    loads. Writes ``bench-loads.json`` and ``bench-loads.md``."""
+    from screwerr.study import versions
+
+    sp = 10**6 if args.quick else 10**7
+    report = {"workers": args.workers, "cpus": os.cpu_count(), "versions": versions(),
+              "date": time.strftime("%Y-%m-%d"), "repeats": args.repeats,
+              "sample_poses": sp, "results": []}
+    lines = [f"# screwerr loads benchmark ({report['date']}, {args.workers} workers, "
+             f"{os.cpu_count()} CPUs)", "",
+             f"Puma 560 (the main benchmark's config), {sp:.0e} sample-poses, sampling and "
+             f"statistics included; median of {args.repeats} interleaved repeats.", "",
+             "| model | variant | seconds | sample-poses/s | ratio to no loads |",
+             "| --- | --- | ---: | ---: | ---: |"]
+    with tempfile.TemporaryDirectory() as td:
+        tmp = Path(td)
+        for model in ("exact", "linear"):
+            plans = {}
+            for k, (label, cfg) in enumerate(_loads_variants(CONFIG).items()):
+                d = tmp / f"{model}-{k}"
+                d.mkdir()
+                plans[label] = _plan(d, sp // POSES, model, cfg)
+                _pipeline(_plan(d, 2048, model, cfg), args.workers)     # compile, warm
+            times = {label: [] for label in plans}
+            for _ in range(max(1, args.repeats)):
+                for label, plan in plans.items():
+                    times[label].append(_pipeline(plan, args.workers))
+            base = float(np.median(times["no loads"]))
+            for label, ts in times.items():
+                med = float(np.median(ts))
+                row = {"model": model, "variant": label, "seconds": med,
+                       "seconds_min": min(ts), "seconds_max": max(ts),
+                       "rate": sp / med, "ratio_to_no_loads": med / base}
+                report["results"].append(row)
+                lines.append(f"| {model} | {label} | {med:.3f} | {sp / med:.3g} | "
+                             f"{med / base:.3f} |")
+            print("\n".join(lines[-3:]), flush=True)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "bench-loads.json").write_text(json.dumps(report, indent=2))
+    (out / "bench-loads.md").write_text("\n".join(lines) + "\n")
+    print("\n".join(lines))
+    return 0
+
+
 def _memory(tmp: Path, samples: int) -> float:
     """Peak traced memory (MiB) of a full run with the cloud subsampled to 100 samples."""
     from screwerr.study import run
@@ -354,7 +425,7 @@ def main(argv=None) -> int:
     ap.add_argument("--out", default="bench-results", help="directory for bench.json/.md")
     ap.add_argument("--quick", action="store_true", help="1e5 and 1e6 sample-poses only")
     ap.add_argument("--workers", type=int, default=os.cpu_count() or 1)
-    ap.add_argument("--only", choices=("serial", "delta", "distributed", "limbs"),
+    ap.add_argument("--only", choices=("serial", "delta", "distributed", "limbs", "loads"),
                     default=None)
     ap.add_argument("--repeats", type=int, default=5,
                     help="timed runs per row; the median is reported (default 5)")
@@ -365,6 +436,8 @@ def main(argv=None) -> int:
         return distributed_main(args)
     if args.only == "limbs":
         return limbs_main(args)
+    if args.only == "loads":
+        return loads_main(args)
     from screwerr.propagation import serial_kernels as kernels
     from screwerr.study import versions
 

@@ -30,6 +30,7 @@ from screwerr.maths import lie
 from screwerr.model.mechanisms import serial
 from screwerr.model.sources import ScrewMap, build_sources
 from screwerr.products.checks import evaluate_checks
+from screwerr.propagation.elastic import EL_COLUMNS
 from screwerr.propagation.serial import COLUMNS, SerialPropagator
 from screwerr.sampling import blocks as sampling
 from screwerr.trajectory.joint import from_config as trajectory_from_config
@@ -64,6 +65,13 @@ class Plan:
     block_size: int = sampling.BLOCK
     scheduler: str | None = None      # a Dask scheduler address, "local", or None
     scheduler_source: str = ""        # where it was set (flag, config key, environment)
+    mechanics: object = None          # loads and compliance (screwerr.mechanics), or None
+
+    @property
+    def elastic(self):
+        """The elastic deflection composed into every sample-pose
+        (:class:`~screwerr.propagation.elastic.Elastic`), or None."""
+        return getattr(self.mechanics, "elastic", None)
 
     @property
     def parallel(self) -> bool:
@@ -106,11 +114,29 @@ class Plan:
 
     @property
     def columns(self) -> list[str]:
+        """The columns of every block's values (S, P, C): the error columns of the
+        model(s) (the totals, with loads and compliance)."""
         if self.model == "exact":
-            return list(COLUMNS)
-        if self.model == "linear":
-            return [c + "_lin" for c in COLUMNS]
-        return list(COLUMNS) + [c + "_lin" for c in COLUMNS]
+            cols = list(COLUMNS)
+        elif self.model == "linear":
+            cols = [c + "_lin" for c in COLUMNS]
+        else:
+            cols = list(COLUMNS) + [c + "_lin" for c in COLUMNS]
+        return cols
+
+    @property
+    def constant_columns(self) -> dict[str, np.ndarray]:
+        """Columns the same for every sample, (P,) each, reported beside :attr:`columns`
+        but not computed per sample: the elastic deflection of a deterministic load."""
+        el = self.elastic
+        return el.constant_columns() if el is not None and not el.random else {}
+
+    @property
+    def report_columns(self) -> list[str]:
+        """Every error column a run reports: :attr:`columns`, then the elastic ones (their
+        statistics from the deflection itself, constant or affine in a random payload
+        mass: :mod:`screwerr.products.elastic_stats`)."""
+        return self.columns + (list(EL_COLUMNS) if self.elastic is not None else [])
 
 
 def prepare(cfg, *, samples: int | None = None, seed: int | None = None,
@@ -130,6 +156,15 @@ def prepare(cfg, *, samples: int | None = None, seed: int | None = None,
         traj = trajectory_from_config(cfg.trajectory, chain.joint_names, chain.joint_types,
                                       cfg.units, str(cfg.source_path))
         prop = SerialPropagator(chain, sources, traj.q)
+    pay = getattr(getattr(cfg, "loads", None), "payload", None)
+    if pay is not None and pay.mass_dist is not None:
+        from screwerr.model.sources import payload
+
+        sources = sources + [payload.make(pay.mass_dist)]
+    from screwerr.mechanics import prepare_mechanics
+
+    mechanics = prepare_mechanics(cfg, {"chain": chain, "prop": prop, "trajectory": traj,
+                                        "params": [p for s in sources for p in s.params]})
     auto = None
     nested = None
     block_size = sampling.BLOCK
@@ -177,7 +212,7 @@ def prepare(cfg, *, samples: int | None = None, seed: int | None = None,
     plan = Plan(cfg, chain, sources, traj, prop, n, seed,
                 cfg.sampling.method, model, out_dir, cloud_n, batch_blocks,
                 list(overrides), bool(cfg.output.xlsx if xlsx is None else xlsx), auto,
-                nested, block_size, address, where)
+                nested, block_size, address, where, mechanics)
     if cfg.output.cloud.url is not None:
         from screwerr.products.cloud import check_url
 
@@ -339,7 +374,7 @@ def _run(plan: Plan, workers, progress, notify, executor) -> dict:
                                             timings, executor)
                 timings["pipeline_s"] = time.perf_counter() - t_loop
                 t_end = time.perf_counter()
-                fin = _finish_statistics(plan, stats, done)
+                fin = _finish_statistics(plan, stats, done, products)
                 record = _record(plan, workers, fin, started)
                 record.update(_validity(plan, fin))
                 if auto_rounds is not None:
@@ -400,16 +435,22 @@ def _sample(plan: Plan, workers: int, stats, products, progress, timings,
     return done, auto_rounds
 
 
-def _finish_statistics(plan: Plan, stats, done: int):
+def _finish_statistics(plan: Plan, stats, done: int, products=()):
     """The statistics of the error columns at the end, with the distribution-free 95 %
-    intervals of the p99 of the norms, their trajectory extremes and the checks."""
+    intervals of the p99 of the norms (and the statistics products compute themselves,
+    :meth:`~screwerr.products.base.Product.statistics`), their trajectory extremes and
+    the checks."""
     from screwerr.products import Finished
     from screwerr.statistics.streaming import quantile_interval, trajectory_extremes
 
     res = stats.result()
     for c, (lo, hi) in quantile_interval(stats, 0.99, done, plan.norm_columns).items():
         res[f"{c}_p99_ci_low"], res[f"{c}_p99_ci_high"] = lo, hi
-    extremes = trajectory_extremes(res, plan.trajectory.t_s, plan.columns)
+    if plan.constant_columns:
+        res.update(plan.elastic.constant_stats())
+    for p in products:
+        res.update(p.statistics(done))
+    extremes = trajectory_extremes(res, plan.trajectory.t_s, plan.report_columns)
     checks = evaluate_checks(plan.cfg.checks, _check_columns(plan, extremes))
     return Finished(plan, stats, res, extremes, checks, done)
 
@@ -532,8 +573,8 @@ def check_resources(plan: Plan, workers: int) -> None:
             f"--workers, or a larger machine")
     if plan.cfg.output.cloud.url is not None:
         return                                   # the cloud goes to its URL, not here
-    size = cloud_bytes(plan.cloud_samples, plan.propagator.n_poses, len(plan.columns),
-                       len(plan.params))
+    size = cloud_bytes(plan.cloud_samples, plan.propagator.n_poses,
+                       len(plan.report_columns), len(plan.params))
     free = free_bytes(plan.out_dir)
     if size > 0.9 * free:
         which = ("output.cloud.samples: all" if plan.cfg.output.cloud.samples == "all"
@@ -589,7 +630,7 @@ def describe_sources(plan: Plan) -> list[dict]:
     for src in plan.sources:
         out.append({"entry": src.entry, "label": src.label, "source": src.kind,
                     "joints": (list(dict.fromkeys(p.joint for p in src.params))
-                               if plan.parallel else
+                               if plan.parallel or src.kind == "payload" else
                                sorted({p.joint for p in src.params},
                                       key=plan.chain.joint_names.index)),
                     "parameters": [{"name": p.name, "distribution": p.dist.kind,
@@ -640,7 +681,7 @@ def _record(plan: Plan, workers: int, fin, started: str) -> dict:
         "cloud_samples": min(plan.cloud_samples, fin.samples),
         "parameters": [p.name for p in plan.params],
         "sources": describe_sources(plan),
-        "columns": plan.columns,
+        "columns": plan.report_columns,
         "trajectory_max": fin.extremes,
         "checks": fin.checks,
         "checks_passed": all(c["passed"] for c in fin.checks),

@@ -503,7 +503,7 @@ def test_unknown_top_level_key(tmp_path):
     assert str(e) == (f"{tmp_path / 'c.yaml'}, key 'tolerence', line {e.line}: unknown key "
                       f"'tolerence'; did you mean 'tolerances'? expected one of: name, units, "
                       f"mechanism, tolerances, trajectory, sampling, model, output, execution, checks, "
-                      f"spec, sweep")
+                      f"spec, loads, compliance, sweep")
 
 
 @pytest.mark.parametrize("old, new, path, match", [
@@ -978,7 +978,7 @@ def test_schema_shape():
     assert {"mechanism", "trajectory"} <= set(schema["required"])
     assert set(schema["properties"]) == {"name", "units", "mechanism", "tolerances",
                                          "trajectory", "sampling", "model", "output", "execution", "checks",
-                                         "spec", "sweep"}
+                                         "spec", "loads", "compliance", "sweep"}
 
 
 def test_schema_accepts_samples():

@@ -35,3 +35,25 @@ def test_plots_of_a_run_and_a_sweep(tmp_path):
 def test_plot_of_a_missing_directory_is_bad_input(tmp_path):
     r = invoke("plot", tmp_path / "nothing")
     assert r.exit_code == 2 and "run.json" in r.output
+
+
+def test_plots_of_loads_and_compliance(tmp_path):
+    """A run under load: the elastic and total bands, the actuator efforts, the
+    stiffness along the trajectory; a grid at one height: the stiffness map."""
+    run = tmp_path / "arm"
+    r = invoke("run", ROOT / "configs" / "puma560-payload.yaml", "--out", run,
+               "--samples", 300)
+    assert r.exit_code in (0, 1), r.output
+    r = invoke("plot", run)
+    assert r.exit_code == 0, r.output
+    for name in ("errors.png", "efforts.png", "stiffness.png"):
+        data = (run / name).read_bytes()
+        assert data[:8] == PNG and len(data) > 10_000, name
+    assert not (run / "stiffness_map.png").exists()        # not a grid
+    grid = tmp_path / "grid"
+    r = invoke("run", ROOT / "configs" / "rupu-seed002.yaml", "--out", grid, "--samples",
+               50)
+    assert r.exit_code in (0, 1), r.output
+    assert invoke("plot", grid).exit_code == 0
+    assert (grid / "stiffness_map.png").read_bytes()[:8] == PNG
+    assert not (grid / "efforts.png").exists()             # compliance without loads

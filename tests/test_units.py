@@ -165,7 +165,7 @@ def test_unit_tables():
     assert set(LENGTH_UNITS) == {"mm", "um", "m", "cm", "in"}
     assert set(ANGLE_UNITS) == {"deg", "rad", "mrad", "urad", "arcmin", "arcsec"}
     with pytest.raises(ValueError, match="unknown quantity kind"):
-        unit_names("mass")
+        unit_names("luminosity")
 
 
 @given(x=st.floats(-1e6, 1e6, allow_nan=False),

@@ -27,7 +27,7 @@ from pydantic import (BaseModel, ConfigDict, Field, PlainSerializer, PlainValida
 from pydantic_core import PydanticCustomError
 
 from screwerr.errors import UnitError
-from screwerr.maths.units import describe, parse_band, parse_quantity
+from screwerr.maths.units import DEFAULT_UNITS, describe, parse_band, parse_quantity
 
 ERROR_TYPE = "screwerr"
 
@@ -42,7 +42,14 @@ class Context:
     mechanism: Any = None          # the validated SerialMechanism, once known
 
     def unit(self, kind: str) -> str:
-        return {"length": self.length, "angle": self.angle, "time": "s"}[kind]
+        """The unit of a bare number of ``kind``: ``units.length`` / ``units.angle``, or
+        the fixed default of the other kinds (:data:`~screwerr.maths.units.DEFAULT_UNITS`:
+        s, N, kg, GPa, N/mm ...)."""
+        if kind == "length":
+            return self.length
+        if kind == "angle":
+            return self.angle
+        return DEFAULT_UNITS[kind]
 
 
 CONTEXT: ContextVar[Context | None] = ContextVar("screwerr_config_context", default=None)

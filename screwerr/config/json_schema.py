@@ -120,6 +120,14 @@ DOCS: dict[str, dict[str, str]] = {
         "spec": "limits for capability.parquet: error columns (dx_mm ... drot_rad) to "
                 "limits > 0, a bare number in the column's unit (mm or rad) or a string "
                 "with a unit like '0.1 deg'; a signed component's limit applies to |value|",
+        "loads": "what loads the mechanism: gravity, a payload on the tool / platform, an "
+                 "external wrench, link masses, and with inertial: true the d'Alembert "
+                 "loads along a timed trajectory; gives loads.parquet (the tool wrench and "
+                 "the actuator efforts)",
+        "compliance": "the elastic elements: joint stiffness (serial arms), actuator "
+                      "stiffness (parallel mechanisms) and links as beams; gives "
+                      "stiffness.parquet and the elastic error columns (_el); elements "
+                      "not named are rigid",
         "sweep": "a grid of config overrides for 'screwerr sweep' (ignored by 'screwerr "
                  "run')",
     },
@@ -464,6 +472,112 @@ DOCS: dict[str, dict[str, str]] = {
         "keys": "dotted config keys (as --set takes them, like tolerances.1.fit) to a list "
                 "of values or a range {start, stop, num} / {start, stop, step}",
     },
+    "Loads": {
+        "": "The loads on the mechanism (SPEC.md 'Loads and compliance'). Bare numbers: "
+            "forces N, torques N*mm, masses kg, inertias kg*mm^2, accelerations m/s^2, "
+            "lengths units.length.",
+        "gravity": "gravity in the base frame, 3 accelerations: bare numbers in m/s^2 or "
+                   "strings like '-9.81 m/s^2', '-1 g' (default [0, 0, -9.81]; [0, 0, 0] "
+                   "turns it off)",
+        "payload": "a rigid body fixed to the tool (serial) or platform (parallel) frame",
+        "wrench": "an external force and torque applied at the tool point",
+        "inertial": "true: add the d'Alembert loads of the payload and of massive links, "
+                    "from the trajectory's timing; needs a timed trajectory (joint-linear, "
+                    "a given dt, or a file with a time column); default false (static)",
+        "links": "masses of links by name (serial arms: the joint names, each the body "
+                 "that joint moves; parallel mechanisms: their link names like c1.arm, "
+                 "c1.rod1, l1), or all; a named entry wins over all",
+    },
+    "Payload": {
+        "": "A rigid body fixed to the tool / platform frame.",
+        "mass": "the mass (≥ 0): a bare number in kg, a string like '5 kg' or '500 g', a "
+                "random mass '5 ± 0.5 kg' (normal, ±3 sigma) or '5 +0.5/-0.2 kg', or "
+                "{nominal, tol, sigma, distribution} like a tolerance value",
+        "cog": f"the centre of mass in the tool / platform frame {XYZ} (default the tool "
+               f"point)",
+        "inertia": "the inertia about the centre of mass, tool-frame axes: 6 values "
+                   "[ixx, iyy, izz, ixy, ixz, iyz] (the matrix entries; bare numbers in "
+                   "kg*mm^2, or strings like '0.02 kg*m^2') or a symmetric 3 x 3 matrix; "
+                   "positive semidefinite; default 0 (a point mass)",
+    },
+    "MassValue": {
+        "": "A payload mass written as a mapping: a nominal and its spread.",
+        "nominal": "the nominal mass (≥ 0): a bare number in kg or a string like '5 kg'",
+        "tol": "the band about the nominal: '±0.5 kg', '+0.5/-0.2 kg' or a bare magnitude "
+               "(kg)",
+        "sigma": "the standard deviation (≥ 0) of a normal or truncnormal distribution",
+        "distribution": "normal (default; a band is ±3 sigma, and the nominal must be at "
+                        "least 6 sigma), truncnormal, uniform, triangular or fixed",
+    },
+    "Wrench": {
+        "": "An external wrench applied at the tool point.",
+        "force": "the force, 3 values: bare numbers in N or strings like '0.5 kN'",
+        "torque": "the torque, 3 values: bare numbers in N*mm or strings like '2 N*m'",
+        "frame": "the axes the force and torque are given in: tool (the default) or base",
+    },
+    "LinkMass": {
+        "": "The mass of one link.",
+        "mass": "the link's mass (≥ 0): a bare number in kg or a string like '800 g'",
+        "cog": "its centre of mass: a fraction along the link from its proximal end (0 .. "
+               f"1, default 0.5), or (serial arms only) a point {XYZ} in the frame of the "
+               "joint that moves it (z along the joint axis)",
+        "inertia": "its inertia about the centre of mass (6 values [ixx, iyy, izz, ixy, "
+                   "ixz, iyz] in kg*mm^2, or a 3 x 3 matrix); default 0 (a point mass)",
+    },
+    "Compliance": {
+        "": "The elastic elements of the mechanism; elements not named are rigid, passive "
+            "joints free. Bare numbers: stiffness N/mm (P) or N*mm/rad (R).",
+        "joints": "serial arms: joint and drive stiffness by joint name or all (a named "
+                  "entry wins over all): R joints a rotational stiffness like '2e8 "
+                  "N*mm/rad' or '200 N*m/rad', P joints a linear one like '5e4 N/mm'; "
+                  "> 0",
+        "actuators": "parallel mechanisms: drive stiffness by actuator name or all, along "
+                     "the actuated joint (R: N*mm/rad, P: N/mm); > 0",
+        "beams": "links, rods, legs or swing links as 3-D Euler-Bernoulli cantilever "
+                 "beams (each link in one entry)",
+    },
+    "Beam": {
+        "": "Links of one material and section modelled as beams.",
+        "links": "the links: 'all' (the default) or a list of link names (serial arms: "
+                 "joint names; parallel mechanisms: c1.arm, c1.rod1, l1 ...); a named link "
+                 "wins over an entry with all",
+        "material": "the material: E and G (or nu)",
+        "section": "the cross-section: round, tube, rect, or A, Iy, Iz, J",
+    },
+    "Material": {
+        "": "An isotropic material.",
+        "E": "Young's modulus (> 0): a bare number in GPa or a string like '207 GPa', "
+             "'70000 MPa'",
+        "G": "the shear modulus (> 0): a bare number in GPa or a string like '80 GPa'; or "
+             "nu",
+        "nu": "Poisson's ratio (between -1 and 0.5), instead of G: G = E / (2 (1 + nu))",
+    },
+    "Section": {
+        "": "A beam cross-section in the beam's frame (x along the beam; y, z across it): "
+            "one of round, tube, rect, or all of A, Iy, Iz, J.",
+        "round": "a solid round bar {d}",
+        "tube": "a round tube {d, t}",
+        "rect": "a solid rectangle {b, h}",
+        "A": "the area (> 0): a bare number in mm^2 or a string like '7 cm^2'",
+        "Iy": "the second moment about the section's y axis (> 0): a bare number in mm^4 "
+              "or a string like '4 cm^4'",
+        "Iz": "the second moment about the section's z axis (> 0), as Iy",
+        "J": "the torsion constant (> 0, at most Iy + Iz), as Iy",
+    },
+    "RoundSection": {
+        "": "A solid round bar.",
+        "d": f"the diameter (> 0); {LEN}",
+    },
+    "TubeSection": {
+        "": "A round tube.",
+        "d": f"the outer diameter (> 0); {LEN}",
+        "t": f"the wall thickness (> 0, less than d/2); {LEN}",
+    },
+    "RectSection": {
+        "": "A solid rectangle; its torsion constant by Saint-Venant's series.",
+        "b": f"the width along the section's y axis (> 0); {LEN}",
+        "h": f"the height along the section's z axis (the distal joint's axis) (> 0); {LEN}",
+    },
     "SweepRange": {
         "": "A range of plain numbers, in the swept key's own terms (a bare number takes "
             "the key's default unit).",
@@ -484,10 +598,14 @@ _LIMITS = {"type": "object", "propertyNames": {"enum": list(SPEC_COLUMNS)},
            "additionalProperties": {"anyOf": [{"type": "number", "exclusiveMinimum": 0},
                                               {"type": "string", "minLength": 1}]}}
 _SELECTORS = {k: _NAMES for k in ("chains", "rods", "legs", "actuators", "balls")}
+_STIFFNESSES = {"type": "object", "propertyNames": {"minLength": 1},
+                "additionalProperties": {"anyOf": [{"type": "number", "exclusiveMinimum": 0},
+                                                   {"type": "string", "minLength": 1}]}}
 _ENTRY_CONSTRAINTS = {"joints": _NAMES, **{k: {"anyOf": _NAMES["anyOf"] + [{"type": "null"}]}
                                            for k in _SELECTORS}}
 
-#: ``{definition: {key: JSON Schema keywords merged into the key's schema}}``
+#: ``{definition: {key: JSON Schema keywords merged into the key's schema}}``; the key
+#: ``""`` holds keywords for the definition itself
 CONSTRAINTS: dict[str, dict[str, dict[str, Any]]] = {
     "Config": {
         "name": {"pattern": r"^(?!\.\.?$)[^/\\]*[^/\\\s][^/\\]*$"},
@@ -531,6 +649,24 @@ CONSTRAINTS: dict[str, dict[str, dict[str, Any]]] = {
     "Nested": {"motions": {"minimum": 2}},
     "Sweep": {"keys": {"minProperties": 1}},
     "SweepRange": {"step": _POSITIVE},
+    "Payload": {"mass": {"anyOf": [{"type": "number", "minimum": 0},
+                                   {"type": "string", "minLength": 1},
+                                   {"$ref": "#/$defs/MassValue"}]}},
+    "MassValue": {"nominal": _NON_NEGATIVE, "sigma": _NON_NEGATIVE},
+    "LinkMass": {"mass": _NON_NEGATIVE},
+    "Compliance": {"joints": _STIFFNESSES, "actuators": _STIFFNESSES},
+    "Beam": {"links": _NAMES},
+    "Material": {"": {"oneOf": [{"required": ["G"]}, {"required": ["nu"]}]},
+                 "E": _POSITIVE, "G": _POSITIVE,
+                 "nu": {"exclusiveMinimum": -1, "exclusiveMaximum": 0.5}},
+    "Section": {"": {"oneOf": [{"required": ["round"], "maxProperties": 1},
+                               {"required": ["tube"], "maxProperties": 1},
+                               {"required": ["rect"], "maxProperties": 1},
+                               {"required": ["A", "Iy", "Iz", "J"], "maxProperties": 4}]},
+                "A": _POSITIVE, "Iy": _POSITIVE, "Iz": _POSITIVE, "J": _POSITIVE},
+    "RoundSection": {"d": _POSITIVE},
+    "TubeSection": {"d": _POSITIVE, "t": _POSITIVE},
+    "RectSection": {"b": _POSITIVE, "h": _POSITIVE},
 }
 
 #: defaults in the config's terms where the model holds library units
@@ -539,6 +675,9 @@ DEFAULTS: dict[str, dict[str, Any]] = {
     "RupuMechanism": {"base_angles": ["0 deg", "120 deg", "240 deg"],
                       "platform_angles": ["0 deg", "120 deg", "240 deg"]},
     "Spherical2Mechanism": {"knob": "100 mm"},
+    "Loads": {"gravity": [0, 0, -9.81]},
+    "Payload": {"inertia": [0, 0, 0, 0, 0, 0], "cog": [0, 0, 0]},
+    "LinkMass": {"inertia": [0, 0, 0, 0, 0, 0]},
 }
 
 _ROLE = re.compile(r":[a-z]+:`~?([^`<]*?)(?:\s*<[^>]*>)?`")
@@ -574,6 +713,7 @@ def _apply(definition: dict, docs: dict, constraints: dict, defaults: dict) -> N
     props = definition.get("properties", {})
     if "" in docs:
         definition["description"] = docs[""]
+    definition.update(copy.deepcopy(constraints.get("", {})))     # the definition's own
     for key, prop in props.items():
         if key in docs:
             prop["description"] = docs[key]

@@ -7,8 +7,9 @@ act on joints carry the resolved ``joint_list``.  Validate a whole :class:`Confi
 resolved against the mechanism and the ``units:`` of the same config.
 
 Resolved attributes that are not config keys (``joint_list``, ``values``, ``hole_dist``,
-``shaft_dist``, ``fit_obj``; ``Config.source_path``, ``config_hash``, ``raw``) are
-read-only properties.
+``shaft_dist``, ``fit_obj``; ``Config.source_path``, ``config_hash``, ``raw``,
+``timed_trajectory_known``; those of ``loads:`` and ``compliance:``, listed in
+:mod:`screwerr.config.elastic`) are read-only properties.
 """
 
 from __future__ import annotations
@@ -41,6 +42,7 @@ from screwerr.config._fields import Placement
 from screwerr.config.limbs import (DeltaMechanism, GenericParallelMechanism, GoughStewartMechanism,
                        RupuMechanism, Spherical2Mechanism)
 from screwerr.config.platform import MAX_POSES, CartesianGrid, CartesianPath
+from screwerr.config.elastic import Compliance, Loads, trajectory_timing, untimed_problem
 
 __all__ = [
     "Units", "Placement", "Joint", "SerialMechanism", "Mechanism",
@@ -1445,6 +1447,8 @@ class Config(_Model):
     execution: Execution = Field(default_factory=Execution)
     checks: list[CheckEntry] = Field(default_factory=list)
     spec: SpecEntry = Field(default_factory=dict)
+    loads: Optional[Loads] = None
+    compliance: Optional[Compliance] = None
     sweep: Optional[Sweep] = None
 
     _source_path: Optional[Path] = PrivateAttr(default=None)
@@ -1466,6 +1470,25 @@ class Config(_Model):
     @property
     def joint_names(self) -> list[str]:
         return self.mechanism.joint_names
+
+    @property
+    def timed_trajectory_known(self) -> bool | None:
+        """Whether the trajectory has real timing (what ``loads.inertial`` needs): True
+        for joint-linear, a given ``dt`` or a file with a time column (``time_column``,
+        or ``t_s`` in its header); False for cartesian-grid and for waypoints or paths
+        without ``dt`` (their times are only pose indices, 1 s apart); None when a
+        file's header could not be read (its reader then reports the file)."""
+        return trajectory_timing(self.trajectory)
+
+    @field_validator("loads", mode="after")
+    @classmethod
+    def _inertial_needs_timing(cls, v: Loads | None, info: ValidationInfo) -> Loads | None:
+        traj = info.data.get("trajectory")
+        if v is not None and v.inertial and traj is not None:
+            problem = untimed_problem(traj)
+            if problem:
+                fail(problem, "inertial")
+        return v
 
     @field_serializer("checks")
     def _dump_checks(self, v: list[Check]) -> list[str]:

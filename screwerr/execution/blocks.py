@@ -14,6 +14,7 @@ import numpy as np
 from numba import njit
 
 from screwerr.propagation import serial_kernels as kernels
+from screwerr.propagation.elastic import compose_rows, linear_finish_offset, linear_operands
 from screwerr.sampling import blocks as sampling
 from screwerr.statistics.streaming import scan_rows
 
@@ -43,24 +44,60 @@ def compute_block(plan, b: int, start: int, stop: int, out: np.ndarray | None = 
     if out is None:
         out = np.empty((n, prop.n_poses, len(plan.columns)))
     vals = out[:n]
-    if plan.model == "linear" and prop.m and scan is not None:
+    el = elastic_operands(plan, x)
+    if plan.model == "linear" and prop.m and scan is not None and el[0].shape[0] and \
+            not el[1].shape[0]:
+        # a deterministic deflection folded into the first-order model (no extra pass)
+        _scanned_block(prop.linear, _linear_offset_scanned,
+                       lambda d: _linear_offset_work(plan, d), delta, vals, scan, el,
+                       extra=False)
+    elif plan.model == "linear" and prop.m and scan is not None:
         _scanned_block(prop.linear, _linear_rows_scanned, prop.linear_work, delta, vals,
-                       scan)
+                       scan, el)
     elif plan.model == "exact" and not plan.parallel and prop.m and scan is not None:
-        _scanned_block(prop.exact, _exact_rows_scanned, prop.exact_work, delta, vals, scan)
+        _scanned_block(prop.exact, _exact_rows_scanned, prop.exact_work, delta, vals, scan,
+                       el)
     else:
         if plan.model == "both":
             prop.exact(delta, vals[:, :, :8])
-            prop.linear(delta, vals[:, :, 8:])
+            prop.linear(delta, vals[:, :, 8:16])
         else:
-            (prop.exact if plan.model == "exact" else prop.linear)(delta, vals)
+            (prop.exact if plan.model == "exact" else prop.linear)(delta, vals[:, :, :8])
+        if el[0].shape[0]:
+            compose_rows(vals, 0, n, *el)
         if scan is not None:
             scan.rows(0, n)
     return x, vals
 
 
+_NO_ELASTIC = (np.zeros((0, 6)), np.zeros((0, 6)), np.zeros(0), np.zeros(0, np.int64), -1)
+
+
+def elastic_operands(plan, x) -> tuple:
+    """The operands of :func:`compose_rows` for a block's parameters ``x`` (the elastic
+    deflection under load, :mod:`screwerr.propagation.elastic`), or empty ones."""
+    el = getattr(plan, "elastic", None)
+    if el is None:
+        return _NO_ELASTIC
+    groups = [0, 8] if plan.model == "both" else [0]
+    return el.operands(x, groups, -1)
+
+
+def _linear_offset_work(plan, delta: np.ndarray) -> tuple:
+    """:meth:`Propagator.linear_work` with ``B`` carrying the composition with the
+    deterministic deflection (:func:`~screwerr.propagation.elastic.linear_operands`, made
+    once per plan and matrix), then the deflection."""
+    A, T, B, G = plan.propagator.linear_work(delta)
+    el = plan.elastic
+    cache = getattr(el, "_linear", None)
+    if cache is None or cache[0] is not B:
+        cache = (B, linear_operands(el, B), np.ascontiguousarray(el.d_nominal))
+        el._linear = cache
+    return A, T, cache[1], G, cache[2]
+
+
 def _scanned_block(model, scanned, work, delta: np.ndarray, vals: np.ndarray,
-                   scan) -> None:
+                   scan, el, extra: bool = True) -> None:
     """A model on a block and its statistics scan in one compiled call (``scanned``, on
     the operands ``work(delta)``), each chunk scanned while in cache: the GIL is taken
     once per block, not once per chunk and kernel (each hand-over costs tens of
@@ -68,33 +105,57 @@ def _scanned_block(model, scanned, work, delta: np.ndarray, vals: np.ndarray,
     statistics) the propagator's own ``model`` call, then the scan."""
     args = scan.compiled_rows()
     if args is None:
-        model(delta, vals)
+        model(delta, vals[:, :, :8])
+        if el[0].shape[0]:
+            compose_rows(vals, 0, vals.shape[0], *el)
         scan.rows(0, vals.shape[0])
         return
-    scanned(delta, *work(delta), vals, _CHUNK, args)
+    if extra:
+        scanned(delta, *work(delta), vals, _CHUNK, args, *el)
+    else:
+        scanned(delta, *work(delta), vals, _CHUNK, args)
     scan.rows_done()
 
 
 @njit(cache=True, nogil=True)
-def _linear_rows_scanned(delta, A, T, B, G, vals, chunk, args):  # pragma: no cover
-    """:func:`kernels.linear_rows`, each chunk scanned into the statistics
+def _linear_rows_scanned(delta, A, T, B, G, vals, chunk, args, d0, dk, mass, groups,
+                         el_col):  # pragma: no cover
+    """:func:`kernels.linear_rows`, each chunk composed with the elastic deflection
+    (:func:`compose_rows`, where ``d0`` is not empty) and scanned into the statistics
     (:func:`~screwerr.statistics.streaming.scan_rows`) while in cache."""
     kernels.linear_start(delta, A, T)
     for i0 in range(0, vals.shape[0], chunk):
         i1 = min(vals.shape[0], i0 + chunk)
         kernels.linear_chunk(T, B, G, vals, i0, i1)
+        if d0.shape[0]:
+            compose_rows(vals, i0, i1, d0, dk, mass, groups, el_col)
+        scan_rows(args, i0, i1)
+
+
+@njit(cache=True, nogil=True)
+def _linear_offset_scanned(delta, A, T, B, G, d, vals, chunk, args):  # pragma: no cover
+    """:func:`_linear_rows_scanned` for a deterministic deflection ``d`` (P, 6) folded
+    into ``B`` and added as the components are finished."""
+    kernels.linear_start(delta, A, T)
+    for i0 in range(0, vals.shape[0], chunk):
+        i1 = min(vals.shape[0], i0 + chunk)
+        g = G[:i1 - i0]
+        np.dot(T[i0:i1], B, g)
+        linear_finish_offset(g.reshape(i1 - i0, vals.shape[1], 6), vals[i0:i1], d)
         scan_rows(args, i0, i1)
 
 
 @njit(cache=True, nogil=True)
 def _exact_rows_scanned(delta, W, tw, consts, prog, F, nom, jtype, R0, p0, vals, chunk,
-                        args):  # pragma: no cover
-    """:func:`kernels.exact_rows`, each chunk scanned into the statistics while in
-    cache."""
+                        args, d0, dk, mass, groups, el_col):  # pragma: no cover
+    """:func:`kernels.exact_rows`, each chunk composed with the elastic deflection and
+    scanned into the statistics while in cache."""
     kernels.exact_factors(delta, W, tw, consts, prog, F)
     for i0 in range(0, vals.shape[0], chunk):
         i1 = min(vals.shape[0], i0 + chunk)
         kernels.serial_exact(F[i0:i1], nom, jtype, R0, p0, vals[i0:i1])
+        if d0.shape[0]:
+            compose_rows(vals, i0, i1, d0, dk, mass, groups, el_col)
         scan_rows(args, i0, i1)
 
 
@@ -353,7 +414,10 @@ def plan_kernels(plan) -> list:
         if plan.model == "both":
             out.append(kernels.linear_rows)
     if m and plan.model == "linear":                 # first order, any mechanism
-        out.append(kernels.linear_rows if exact_stats else _linear_rows_scanned)
+        el = getattr(plan, "elastic", None)
+        offset = el is not None and not el.random      # the deflection folded in
+        out.append(kernels.linear_rows if exact_stats else
+                   _linear_offset_scanned if offset else _linear_rows_scanned)
     solver = getattr(plan.propagator, "solver", "") if plan.parallel and m else ""
     if solver in ("generic", "distance"):
         from screwerr.propagation import closure_kernels

@@ -4,6 +4,14 @@ Library units are millimetres, radians and seconds; this module (used by the con
 layer only) is the one place where ``"0.05 mm"``, ``"12 um"``, ``"30 arcsec"``,
 ``"10 deg/s"`` or ``"+0.02/-0.05 mm"`` become plain floats in those units.
 
+The loads and compliance quantities (:data:`ELASTIC_KINDS`) follow from them: force N,
+mass kg, torque N*mm, modulus N/mm^2 (= MPa), linear stiffness N/mm, rotational
+stiffness N*mm/rad, area mm^2, second moment of area mm^4, acceleration mm/s^2 and
+inertia kg*mm^2.  Their units are compound (``"N*m/rad"``, ``"kg*m^2"``); a unit is
+matched after normalising its spelling (``"N m/rad"``, ``"N·m/rad"``, ``"Nm/rad"``,
+``"kg m²"``, ``"mm4"`` alike), and case-sensitively (``mN`` is not ``MN``).  Their bare
+numbers take :data:`DEFAULT_UNITS` (a config has no ``units:`` key for them).
+
 A bare number (or a string holding only a number) takes the caller's ``default_unit``
 (the config's ``units:`` section).  Every bad value raises :class:`UnitError` with a
 message saying what was expected and what came::
@@ -22,10 +30,13 @@ from screwerr.errors import UnitError
 __all__ = [
     "KINDS", "LENGTH_UNITS", "ANGLE_UNITS", "TIME_UNITS", "UNITS", "UNIT_SPELLINGS",
     "LIMITS", "unit_names", "canonical_unit", "check_magnitude", "to_library",
-    "from_library", "parse_quantity", "parse_band",
+    "from_library", "parse_quantity", "parse_band", "ELASTIC_KINDS", "DEFAULT_UNITS",
+    "COMPOUND_SPELLINGS", "kind_of_unit",
 ]
 
-KINDS = ("length", "angle", "time")
+ELASTIC_KINDS = ("force", "mass", "torque", "modulus", "linear_stiffness",
+                 "rotational_stiffness", "area", "second_moment", "acceleration", "inertia")
+KINDS = ("length", "angle", "time") + ELASTIC_KINDS
 
 # unit -> (multiplier, divisor) into the library unit: value * mul / div.  Dividing by
 # an exact integer keeps "12 um" == 0.012 and "30 arcsec" == 30 / 3600 * pi / 180 bit
@@ -43,8 +54,60 @@ ANGLE_UNITS: dict[str, tuple[float, float]] = {
 TIME_UNITS: dict[str, tuple[float, float]] = {
     "s": (1.0, 1.0), "ms": (1.0, 1000.0), "us": (1.0, 1_000_000.0), "min": (60.0, 1.0),
 }
+# loads and compliance (library units N, kg, N*mm, N/mm^2, N/mm, N*mm/rad, mm^2, mm^4,
+# mm/s^2, kg*mm^2: the entries (1.0, 1.0)); the first unit of a table is the default
+# unit of a bare number (DEFAULT_UNITS), named first in messages
+FORCE_UNITS: dict[str, tuple[float, float]] = {
+    "N": (1.0, 1.0), "kN": (1000.0, 1.0), "mN": (1.0, 1000.0),
+}
+MASS_UNITS: dict[str, tuple[float, float]] = {"kg": (1.0, 1.0), "g": (1.0, 1000.0)}
+TORQUE_UNITS: dict[str, tuple[float, float]] = {
+    "N*mm": (1.0, 1.0), "N*m": (1000.0, 1.0), "N*cm": (10.0, 1.0),
+    "kN*m": (1_000_000.0, 1.0),
+}
+MODULUS_UNITS: dict[str, tuple[float, float]] = {
+    "GPa": (1000.0, 1.0), "MPa": (1.0, 1.0), "N/mm^2": (1.0, 1.0), "kPa": (1.0, 1000.0),
+    "Pa": (1.0, 1_000_000.0),
+}
+LINEAR_STIFFNESS_UNITS: dict[str, tuple[float, float]] = {
+    "N/mm": (1.0, 1.0), "N/m": (1.0, 1000.0), "N/um": (1000.0, 1.0), "kN/mm": (1000.0, 1.0),
+    "kN/m": (1.0, 1.0),
+}
+ROTATIONAL_STIFFNESS_UNITS: dict[str, tuple[float, float]] = {
+    "N*mm/rad": (1.0, 1.0), "N*m/rad": (1000.0, 1.0), "kN*m/rad": (1_000_000.0, 1.0),
+    "N*mm/deg": (180.0, _PI), "N*m/deg": (180_000.0, _PI),
+    "N*m/arcmin": (180_000.0 * 60.0, _PI),
+}
+AREA_UNITS: dict[str, tuple[float, float]] = {
+    "mm^2": (1.0, 1.0), "cm^2": (100.0, 1.0), "m^2": (1_000_000.0, 1.0),
+}
+SECOND_MOMENT_UNITS: dict[str, tuple[float, float]] = {
+    "mm^4": (1.0, 1.0), "cm^4": (10_000.0, 1.0), "m^4": (1e12, 1.0),
+}
+ACCELERATION_UNITS: dict[str, tuple[float, float]] = {
+    "m/s^2": (1000.0, 1.0), "mm/s^2": (1.0, 1.0),
+    "g": (9806.65, 1.0),         # standard gravity, 9.80665 m/s^2 (also "gn", "g0")
+}
+INERTIA_UNITS: dict[str, tuple[float, float]] = {
+    "kg*mm^2": (1.0, 1.0), "kg*cm^2": (100.0, 1.0), "kg*m^2": (1_000_000.0, 1.0),
+    "g*mm^2": (1.0, 1000.0), "g*cm^2": (1.0, 10.0),
+}
 UNITS: dict[str, dict[str, tuple[float, float]]] = {
     "length": LENGTH_UNITS, "angle": ANGLE_UNITS, "time": TIME_UNITS,
+    "force": FORCE_UNITS, "mass": MASS_UNITS, "torque": TORQUE_UNITS,
+    "modulus": MODULUS_UNITS, "linear_stiffness": LINEAR_STIFFNESS_UNITS,
+    "rotational_stiffness": ROTATIONAL_STIFFNESS_UNITS, "area": AREA_UNITS,
+    "second_moment": SECOND_MOMENT_UNITS, "acceleration": ACCELERATION_UNITS,
+    "inertia": INERTIA_UNITS,
+}
+
+#: the unit of a bare number where the config's ``units:`` has no say (SPEC.md, "Loads
+#: and compliance"): moduli in GPa, accelerations in m/s^2, the rest in library units
+DEFAULT_UNITS: dict[str, str] = {
+    "length": "mm", "angle": "deg", "time": "s",
+    "force": "N", "mass": "kg", "torque": "N*mm", "modulus": "GPa",
+    "linear_stiffness": "N/mm", "rotational_stiffness": "N*mm/rad", "area": "mm^2",
+    "second_moment": "mm^4", "acceleration": "m/s^2", "inertia": "kg*mm^2",
 }
 
 # Every spelling accepted for a unit -> its canonical name: the one table for value
@@ -65,27 +128,81 @@ _ALIASES: dict[str, str | None] = {
     "arcseconds": "arcsec", "'": None,  # ambiguous (arcmin or feet): refused
     "sec": "s", "second": "s", "seconds": "s", "msec": "ms", "µs": "us", "μs": "us",
 }
+# compound units (ELASTIC_KINDS): spellings after _compound() normalisation -> canonical,
+# per kind (a spelling may mean different units of different kinds: g)
+_COMPOUND_ALIASES: dict[str, dict[str, str]] = {
+    "force": {},
+    "mass": {},
+    "torque": {"Nmm": "N*mm", "Nm": "N*m", "Ncm": "N*cm", "kNm": "kN*m"},
+    "modulus": {"N/mm^2": "N/mm^2", "kN/mm^2": "GPa", "N/m^2": "Pa"},
+    "linear_stiffness": {},
+    "rotational_stiffness": {"Nmm/rad": "N*mm/rad", "Nm/rad": "N*m/rad",
+                             "kNm/rad": "kN*m/rad", "Nmm/deg": "N*mm/deg",
+                             "Nm/deg": "N*m/deg", "Nm/arcmin": "N*m/arcmin",
+                             "N*mm/°": "N*mm/deg", "N*m/°": "N*m/deg"},
+    "area": {},
+    "second_moment": {},
+    "acceleration": {"m/s/s": "m/s^2", "mm/s/s": "mm/s^2", "gn": "g", "g0": "g"},
+    "inertia": {"kgmm^2": "kg*mm^2", "kgcm^2": "kg*cm^2", "kgm^2": "kg*m^2",
+                "gmm^2": "g*mm^2", "gcm^2": "g*cm^2"},
+}
+
 UNIT_SPELLINGS: dict[str, dict[str, str]] = {
     kind: {**{u: u for u in table},
            **{a: u for a, u in _ALIASES.items() if u is not None and u in table}}
     for kind, table in {"length": LENGTH_UNITS, "angle": ANGLE_UNITS,
                         "time": TIME_UNITS}.items()
 }
-"""Per quantity kind: every accepted spelling -> the canonical unit name."""
+"""Per quantity kind of the ``units:`` section (and time): every accepted spelling -> the
+canonical unit name."""
+COMPOUND_SPELLINGS: dict[str, dict[str, str]] = {
+    kind: {**{u: u for u in UNITS[kind]}, **_COMPOUND_ALIASES[kind]}
+    for kind in ELASTIC_KINDS
+}
+"""Per loads/compliance kind (:data:`ELASTIC_KINDS`): every accepted spelling, after
+normalisation (``"N m/rad"`` is looked up as ``"N*m/rad"``), -> the canonical unit."""
 
 # The largest magnitude accepted per kind, in library units (mm, rad, s; the same per
 # second for rates): anything beyond is a typo or hostile input, and would overflow the
 # squares of the kinematics into inf and nan.
-LIMITS: dict[str, float] = {"length": 1e6, "angle": 1e6 * _PI / 180.0, "time": 1e9}
-_LIMIT_TEXT = {"length": "1e6 mm (1 km)", "angle": "1e6 deg", "time": "1e9 s"}
+LIMITS: dict[str, float] = {"length": 1e6, "angle": 1e6 * _PI / 180.0, "time": 1e9,
+                            "force": 1e9, "mass": 1e6, "torque": 1e12, "modulus": 1e7,
+                            "linear_stiffness": 1e12, "rotational_stiffness": 1e16,
+                            "area": 1e12, "second_moment": 1e20, "acceleration": 1e9,
+                            "inertia": 1e16}
+_LIMIT_TEXT = {"length": "1e6 mm (1 km)", "angle": "1e6 deg", "time": "1e9 s",
+               "force": "1e9 N", "mass": "1e6 kg", "torque": "1e12 N*mm",
+               "modulus": "1e7 N/mm^2 (10000 GPa)", "linear_stiffness": "1e12 N/mm",
+               "rotational_stiffness": "1e16 N*mm/rad", "area": "1e12 mm^2",
+               "second_moment": "1e20 mm^4", "acceleration": "1e9 mm/s^2",
+               "inertia": "1e16 kg*mm^2"}
 _LIMIT_TEXT_RATE = {"length": "1e6 mm/s", "angle": "1e6 deg/s", "time": "1e9 s/s"}
 
-_UNIT_KIND = {u: k for k, table in UNITS.items() for u in table}
+_UNIT_KIND = {u: k for k in ("length", "angle", "time") for u in UNITS[k]}
+# compound spellings -> the kind they belong to (the first kind wins: g is a mass)
+_COMPOUND_KIND: dict[str, str] = {}
+for _k in ELASTIC_KINDS:
+    for _s in COMPOUND_SPELLINGS[_k]:
+        _COMPOUND_KIND.setdefault(_s, _k)
 _SPELLING_EXAMPLES = {"length": ("µm", "micron", "inch"), "angle": ("°", "degrees"),
-                      "time": ("sec", "msec")}
-_EXAMPLE = {"length": "0.05 mm", "angle": "0.1 deg", "time": "0.1 s"}
+                      "time": ("sec", "msec"), "force": ("N", "kN"), "mass": ("kg", "g"),
+                      "torque": ("N m", "Nm"), "modulus": ("GPa", "N/mm²"),
+                      "linear_stiffness": ("N/mm", "kN/mm"),
+                      "rotational_stiffness": ("N m/rad", "Nm/rad"),
+                      "area": ("mm2", "mm²"), "second_moment": ("mm4", "mm⁴"),
+                      "acceleration": ("m/s²", "g"), "inertia": ("kg m²", "kg*mm^2")}
+_EXAMPLE = {"length": "0.05 mm", "angle": "0.1 deg", "time": "0.1 s", "force": "50 N",
+            "mass": "5 kg", "torque": "500 N*mm", "modulus": "207 GPa",
+            "linear_stiffness": "5e4 N/mm", "rotational_stiffness": "2e8 N*mm/rad",
+            "area": "700 mm^2", "second_moment": "4e4 mm^4", "acceleration": "9.81 m/s^2",
+            "inertia": "2e4 kg*mm^2"}
 _EXAMPLE_RATE = {"length": "5 mm/s", "angle": "10 deg/s", "time": "1 s/s"}
-_ARTICLE = {"length": "a length", "angle": "an angle", "time": "a time"}
+_ARTICLE = {"length": "a length", "angle": "an angle", "time": "a time", "force": "a force",
+            "mass": "a mass", "torque": "a torque (moment)", "modulus": "a modulus",
+            "linear_stiffness": "a linear stiffness",
+            "rotational_stiffness": "a rotational stiffness", "area": "an area",
+            "second_moment": "a second moment of area", "acceleration": "an acceleration",
+            "inertia": "a moment of inertia"}
 _ARTICLE_RATE = {"length": "a speed", "angle": "an angular speed", "time": "a rate"}
 _PER = {"s": 1.0, "min": 60.0}   # rate denominators: seconds per unit
 
@@ -96,6 +213,20 @@ _QUANTITY_RE = re.compile(rf"^\s*({_NUMBER})\s*(.*?)\s*$")
 def unit_names(kind: str) -> list[str]:
     """The canonical unit names of a quantity kind (``"length"`` -> mm, um, m, cm, in)."""
     return list(_table(kind))
+
+
+def kind_of_unit(unit_text: Any) -> str | None:
+    """The quantity kind a unit spelling belongs to (``"N/mm"`` -> ``"linear_stiffness"``,
+    ``"deg"`` -> ``"angle"``; ``"g"`` -> ``"mass"``), or None."""
+    try:
+        u = _spelling(unit_text)
+    except _Bad:
+        return None
+    if u is not None:
+        return _UNIT_KIND[u]
+    if isinstance(unit_text, str):
+        return _COMPOUND_KIND.get(_compound(unit_text))
+    return None
 
 
 def canonical_unit(unit: Any, kind: str) -> str:
@@ -276,6 +407,28 @@ def _table(kind: str) -> dict[str, tuple[float, float]]:
         raise ValueError(f"unknown quantity kind {kind!r}; expected one of {KINDS}") from None
 
 
+def _compound(unit_text: str) -> str:
+    """A compound unit's spelling normalised: products as ``*``, powers as ``^n``
+    (``"N m / rad"``, ``"N·m/rad"`` -> ``"N*m/rad"``; ``"kg m²"`` -> ``"kg*m^2"``;
+    ``"mm4"`` -> ``"mm^4"``; ``"µm"`` -> ``"um"``)."""
+    t = unit_text.strip()
+    for a, b in (("\u00b7", "*"), ("\u22c5", "*"), ("\u00d7", "*"), ("\u2219", "*"),
+                 ("**", "^"), ("\u00b2", "^2"), ("\u00b3", "^3"), ("\u2074", "^4"),
+                 ("\u00b5", "u"), ("\u03bc", "u")):
+        t = t.replace(a, b)
+    t = re.sub(r"\s*([*/^])\s*", r"\1", t)
+    t = re.sub(r"\s+", "*", t)
+    t = re.sub(r"(?<=[A-Za-z])\.(?=[A-Za-z])", "*", t)       # N.m
+    t = re.sub(r"(?<=[A-Za-z])([234])(?!\d)", r"^\1", t)     # mm4, m/s2
+    return t
+
+
+def _compound_lookup(unit_text: Any, kind: str) -> str | None:
+    if not isinstance(unit_text, str):
+        return None
+    return COMPOUND_SPELLINGS[kind].get(_compound(unit_text))
+
+
 def _spelling(unit_text: Any) -> str | None:
     """The canonical unit of any kind that ``unit_text`` spells (None: not a unit; raises
     _Bad for an ambiguous spelling)."""
@@ -294,13 +447,18 @@ def _spelling(unit_text: Any) -> str | None:
 
 def _canonical_unit(unit: Any, kind: str) -> str:
     table = _table(kind)
+    if kind in ELASTIC_KINDS:
+        u = _compound_lookup(unit, kind)
+        if u is not None:
+            return u
     try:
         u = _spelling(unit)
     except _Bad:
         u = None
     if u not in table:
         shown = f"'{unit}'" if isinstance(unit, str) else describe(unit)
-        found = f" ({_ARTICLE[_UNIT_KIND[u]]} unit)" if u in _UNIT_KIND else ""
+        other = _UNIT_KIND.get(u) or kind_of_unit(unit)
+        found = f" ({_ARTICLE[other]} unit)" if other else ""
         raise UnitError(f"unknown {kind} unit {shown}{found}; expected one of "
                         f"{', '.join(table)} (or a spelling like "
                         f"{', '.join(_SPELLING_EXAMPLES[kind])})")
@@ -317,11 +475,13 @@ def _expected(kind: str, rate: bool = False) -> str:
 
 _EXAMPLE_BAND = {"length": "'±0.05 mm' or '+0.02/-0.05 mm'",
                  "angle": "'±0.1 deg' or '+0.1/-0.05 deg'",
-                 "time": "'±0.1 s' or '+0.1/-0.05 s'"}
+                 "time": "'±0.1 s' or '+0.1/-0.05 s'",
+                 "mass": "'±0.5 kg' or '+0.5/-0.2 kg'"}
 
 
 def _expected_band(kind: str) -> str:
-    return (f"expected a tolerance like {_EXAMPLE_BAND[kind]} "
+    example = _EXAMPLE_BAND.get(kind) or f"'±{_EXAMPLE[kind]}'"
+    return (f"expected a tolerance like {example} "
             f"(units: {', '.join(_table(kind))})")
 
 
@@ -337,9 +497,16 @@ def _looks_like_band(text: str) -> bool:
 
 
 def _lookup(unit_text: str, kind: str) -> str:
+    if kind in ELASTIC_KINDS:
+        u = _compound_lookup(unit_text, kind)
+        if u is not None:
+            return u
     u = _spelling(unit_text)
     if u is None:
-        raise _Bad(f"unknown unit '{unit_text}'", True)
+        found = _COMPOUND_KIND.get(_compound(unit_text))
+        if found is None:
+            raise _Bad(f"unknown unit '{unit_text}'", True)
+        raise _Bad(_ARTICLE[found], True)
     found = _UNIT_KIND[u]
     if found != kind:
         raise _Bad(_ARTICLE[found], True)

@@ -10,6 +10,7 @@ from __future__ import annotations
 import importlib
 
 REGISTRY = [
+    "elastic_stats:ElasticStats",        # statistics of a random payload's deflection
     "cloud:Cloud",                       # cloud.parquet, samples.parquet
     "summary:Summary",                   # summary.parquet, summary.csv
     "model_difference:ModelDifference",  # model: both
@@ -17,6 +18,8 @@ REGISTRY = [
     "iso9283:ISO9283",                   # iso9283.parquet (sampling.nested)
     "worstcase:WorstCase",               # worstcase.parquet
     "contributions:Contributions",       # contributions.parquet
+    "stiffness:Stiffness",               # stiffness.parquet (compliance:)
+    "loads:Loads",                       # loads.parquet (loads:)
     "workbook:Workbook",                 # summary.xlsx (--xlsx)
 ]
 

@@ -84,6 +84,12 @@ class Product:
     def fold(self, part) -> None:
         """On the main thread, in block order: what :meth:`block` returned."""
 
+    def statistics(self, samples: int) -> dict[str, np.ndarray]:
+        """At the end, before the checks: per-pose statistics ``<column>_<stat>`` (P,)
+        this product computes itself, of columns the blocks do not carry (the elastic
+        columns of a random payload); ``samples`` were run."""
+        return {}
+
     def finish(self, run: Finished, stage: Path) -> dict:
         """Write the product's files into ``stage``; returns its part of the record."""
         return {}

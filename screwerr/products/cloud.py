@@ -141,7 +141,7 @@ class Cloud(Product):
         from screwerr.results.writers import ParquetStreamWriter, units_from_columns
 
         plan = self.plan
-        cols = plan.columns
+        cols = plan.report_columns
         schema = pa.schema([("sample", pa.int64()), ("pose", pa.int64()),
                             ("t_s", pa.float64())] + [(c, pa.float64()) for c in cols]
                            + ([("converged", pa.bool_())] if self.flag_convergence else []))
@@ -227,6 +227,14 @@ class Cloud(Product):
         flat = vals.reshape(S * P, C)
         for j, c in enumerate(self.plan.columns):
             data[c] = flat[:, j]
+        for c, v in self.plan.constant_columns.items():
+            data[c] = np.tile(v, S)
+        el = self.plan.elastic
+        if el is not None and el.random:
+            from screwerr.products.elastic_stats import elastic_columns
+
+            for c, v in elastic_columns(el, x[:, el.mass_param]).items():
+                data[c] = v.reshape(-1)
         if self.flag_convergence:
             data["converged"] = np.isfinite(flat[:, 0])
         self._cloud.write(data)

@@ -26,13 +26,20 @@ _COMPONENT_ROWS = {"dx_mm": 0, "dy_mm": 1, "dz_mm": 2, "rx_rad": 3, "ry_rad": 4,
                    "rz_rad": 5}
 
 
-def contributions(J: np.ndarray, sources) -> dict:
+def contributions(J: np.ndarray, sources, elastic=None, work=None) -> dict:
     """Variance contributions per pose, output and parameter.
 
     J: (P, 6, m) error Jacobian (rows dx, dy, dz, rx, ry, rz); sources: the error sources
     whose screws are J's columns, in order.  Returns ``{"groups": [(source label,
     parameter)], "outputs": OUTPUTS, "value": (P, n_outputs, n_groups + 1)}`` — absolute
     contributions in the output's unit squared, the last group being the mean offset.
+
+    With loads and compliance (``elastic``, :class:`~screwerr.propagation.elastic.Elastic`)
+    the error is the total: a random payload mass is one more parameter (its deflection
+    per kg its column), the deterministic deflection part of the mean offset. ``work``:
+    ``[(entry label, element name, (P,) work)]``, each compliance element's share of the
+    compliance work ``w . C w`` (N*mm, its strain energy times 2): one more output,
+    ``el_work``, whose groups are the elements.
     """
     P, _, m = J.shape
     mu, var, groups = [], [], []
@@ -41,6 +48,17 @@ def contributions(J: np.ndarray, sources) -> dict:
         mu.append(a)
         var.append(v)
         groups += [(src.label, g) for g in src.screw_groups()]
+    offset = np.zeros((P, 6))
+    if elastic is not None:
+        offset = elastic.d_nominal
+        if elastic.random:
+            J = np.concatenate([J, elastic.d_per_kg[:, :, None]], axis=2)
+            d = [s for s in sources if s.kind == "payload"][0].params[0].dist
+            # the mean mass's deflection is in d_nominal: the column adds its variance
+            mu.append(np.zeros(1))
+            var.append(np.array([d.variance()]))
+            groups.append(("loads.payload", "mass_kg"))
+            m += 1
     mu = np.concatenate(mu) if mu else np.zeros(0)
     var = np.concatenate(var) if var else np.zeros(0)
     keys = list(dict.fromkeys(groups))
@@ -53,13 +71,23 @@ def contributions(J: np.ndarray, sources) -> dict:
         agg[:, :, index[j]] += per_screw[:, :, j]
     for o, name in enumerate(OUTPUTS[:6]):
         out[:, o, :G] = agg[:, _COMPONENT_ROWS[name], :]
-    bias = np.einsum("prm,m->pr", J, mu)                       # (P, 6) mean error
+    bias = np.einsum("prm,m->pr", J, mu) + offset              # (P, 6) mean error
     out[:, 6, :G] = agg[:, 0:3, :].sum(axis=1)
     out[:, 6, G] = (bias[:, 0:3] ** 2).sum(axis=1)
     out[:, 7, :G] = agg[:, 3:6, :].sum(axis=1)
     out[:, 7, G] = (bias[:, 3:6] ** 2).sum(axis=1)
-    return {"groups": keys + [("(all sources)", "mean offset")], "outputs": OUTPUTS,
-            "value": out}
+    mean = ("(all sources)", "mean offset" if elastic is None else
+            "mean offset (geometric and elastic)")
+    if not work:
+        return {"groups": keys + [mean], "outputs": OUTPUTS, "value": out}
+    E = len(work)
+    full = np.zeros((P, len(OUTPUTS) + 1, G + E + 1))
+    full[:, :-1, :G] = out[:, :, :G]
+    full[:, :-1, -1] = out[:, :, G]
+    for e, (_label, _name, wk) in enumerate(work):
+        full[:, -1, G + e] = wk
+    return {"groups": keys + [(lab, name) for lab, name, _ in work] + [mean],
+            "outputs": OUTPUTS + ["el_work"], "value": full}
 
 
 def shares(value: np.ndarray) -> np.ndarray:
@@ -127,14 +155,17 @@ class Contributions(Product):
         from screwerr.results.writers import units_from_columns, write_parquet
 
         plan = self.plan
-        c = contributions(plan.propagator.jacobian, plan.sources)
+        mech = plan.mechanics
+        c = contributions(plan.propagator.jacobian, plan.sources, plan.elastic,
+                          getattr(mech, "work", None))
         table = long_columns(c)
         units = units_from_columns(table,
-                                   overrides={"contribution": "output unit squared"})
+                                   overrides={"contribution": "output unit squared (el_work: N*mm)"})
         write_parquet(stage / "contributions.parquet", table, units=units,
                       config_hash=plan.cfg.config_hash,
                       extra_meta={"model": "first order, independent sources"})
-        outs = ("dpos_mm_ms", "drot_rad_ms")
+        outs = ("dpos_mm_ms", "drot_rad_ms") + (("el_work",) if "el_work" in c["outputs"]
+                                                 else ())
         rec = {"contributions": {o: ranking(c, o) for o in outs},
                "contributions_by_source": {o: ranking_by_source(c, o) for o in outs}}
         if plan.cfg.sampling.correlations:

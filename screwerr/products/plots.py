@@ -86,6 +86,10 @@ def _plot(results_dir: Path, out_dir: str | Path | None) -> list[Path]:
     paths = [_errors(d, rec, out), _cloud(d, rec, out)]
     if rec.get("contributions"):
         paths.append(_contributors(rec, out))
+    if rec.get("loads"):
+        paths.append(_efforts(d, rec, out))
+    if rec.get("stiffness"):
+        paths += [_stiffness(d, rec, out), _stiffness_map(d, rec, out)]
     return [p for p in paths if p is not None]
 
 
@@ -171,13 +175,20 @@ def _errors(d: Path, rec: dict, out: Path) -> Path:
     t = s["t_s"].to_numpy()
     wc = pd.read_parquet(d / "worstcase.parquet") if (d / "worstcase.parquet").is_file() \
         else None
-    cols = [c for c in _error_columns(rec) if not c.endswith("_lin")] or \
-        _error_columns(rec)
+    cols = [c for c in _error_columns(rec) if not c.endswith("_lin") and "_el_" not in c] \
+        or [c for c in _error_columns(rec) if "_el_" not in c]
+    elastic = "dpos_el_mm" in _error_columns(rec)
     fig, axes = plt.subplots(4, 2, figsize=(12, 11), sharex=True)
     for ax, c in zip(axes.T.ravel(), cols):
         base = c[:-4] if c.endswith("_lin") else c
         ax.fill_between(t, s[f"{c}_min"], s[f"{c}_max"], color="C0", alpha=0.15,
-                        label="min..max")
+                        label="min..max" + (" (total)" if elastic else ""))
+        if elastic:
+            el = base.replace("_mm", "_el_mm").replace("_rad", "_el_rad")
+            ax.fill_between(t, s[f"{el}_min"], s[f"{el}_max"], color="C4", alpha=0.25,
+                            label="elastic min..max")
+            ax.plot(t, s[f"{el}_mean"], color="C4", lw=1.8, ls="-.", zorder=5,
+                    label="elastic mean")
         ax.plot(t, s[f"{c}_mean"], color="C0", lw=1, label="mean")
         if base in ("dpos_mm", "drot_rad"):
             ax.plot(t, s[f"{c}_p50"], color="C2", lw=1, label="p50")
@@ -195,7 +206,8 @@ def _errors(d: Path, rec: dict, out: Path) -> Path:
     axes[0, 0].legend(fontsize=8, loc="upper right")
     for ax in axes[-1]:
         ax.set_xlabel("t [s]")
-    fig.suptitle(f"{rec['name']}: error along the trajectory ({rec['samples']} samples, "
+    what = "total error (geometric and elastic)" if elastic else "error"
+    fig.suptitle(f"{rec['name']}: {what} along the trajectory ({rec['samples']} samples, "
                  f"model {rec['model']})")
     fig.tight_layout()
     return _save(fig, out / "errors.png")
@@ -296,3 +308,95 @@ def _sweep(d: Path, out: Path) -> Path:
     fig.tight_layout()
     out.mkdir(parents=True, exist_ok=True)
     return _save(fig, out / "sweep.png")
+
+
+def _efforts(d: Path, rec: dict, out: Path) -> Path:
+    """The actuator efforts along the trajectory (loads.parquet): revolute and prismatic
+    drives on their own axes."""
+    import pandas as pd
+
+    plt = _plt()
+    L = pd.read_parquet(_file(d, "loads.parquet"))
+    t = L["t_s"].to_numpy()
+    torque = [c for c in L.columns if c.startswith("tau_") and c.endswith("_Nmm")]
+    force = [c for c in L.columns if c.startswith("f_") and c.endswith("_N")]
+    groups = [(g, lab) for g, lab in ((torque, "drive torque [N m]"),
+                                      (force, "drive force [N]")) if g]
+    fig, axes = plt.subplots(len(groups) + 1, 1, figsize=(11, 3.2 * (len(groups) + 1)),
+                             sharex=True, squeeze=False)
+    for ax, (g, lab) in zip(axes[:, 0], groups):
+        for c in g:
+            v = L[c].to_numpy() * (1e-3 if c.endswith("_Nmm") else 1.0)
+            name = c[4:-4] if c.endswith("_Nmm") else c[2:-2]
+            ax.plot(t, v, lw=1.2, label=name)
+        ax.set_ylabel(lab)
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=8, ncol=min(6, len(g)), loc="upper right")
+    ax = axes[-1, 0]
+    ax.plot(t, np.linalg.norm(L[["fx_N", "fy_N", "fz_N"]].to_numpy(), axis=1), color="C0",
+            label="|force| [N]")
+    ax.plot(t, 1e-3 * np.linalg.norm(L[["mx_Nmm", "my_Nmm", "mz_Nmm"]].to_numpy(), axis=1),
+            color="C3", label="|moment| [N m] (about the tool point)")
+    ax.set_ylabel("tool wrench")
+    ax.set_xlabel("t [s]")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8, loc="upper right")
+    fig.suptitle(f"{rec['name']}: actuator efforts along the trajectory (virtual work, "
+                 f"the drives' efforts)")
+    fig.tight_layout()
+    return _save(fig, out / "efforts.png")
+
+
+def _stiffness(d: Path, rec: dict, out: Path) -> Path:
+    """The axis stiffnesses along the trajectory (stiffness.parquet)."""
+    import pandas as pd
+
+    plt = _plt()
+    S = pd.read_parquet(_file(d, "stiffness.parquet"))
+    t = S["t_s"].to_numpy()
+    fig, axes = plt.subplots(2, 1, figsize=(11, 6.4), sharex=True)
+    for a in "xyz":
+        axes[0].plot(t, S[f"k{a}_N_per_mm"], lw=1.2, label=f"k{a}")
+        axes[1].plot(t, 1e-3 * S[f"kr{a}_Nmm_per_rad"], lw=1.2, label=f"kr{a}")
+    axes[0].set_ylabel("stiffness [N/mm]")
+    axes[1].set_ylabel("stiffness [N m/rad]")
+    for ax in axes:
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=8, loc="upper right")
+        ax.set_yscale("log")
+    axes[1].set_xlabel("t [s]")
+    fig.suptitle(f"{rec['name']}: stiffness at the tool point along the trajectory "
+                 f"(force along an axis over the deflection along it)")
+    fig.tight_layout()
+    return _save(fig, out / "stiffness.png")
+
+
+def _stiffness_map(d: Path, rec: dict, out: Path) -> Path | None:
+    """Where the poses form an x, y grid at one height and orientation (a
+    ``cartesian-grid`` trajectory with one z): the X, Y, Z stiffness over the section,
+    like seed 002's Fig. 8; else no figure."""
+    import pandas as pd
+
+    S = pd.read_parquet(_file(d, "stiffness.parquet"))
+    P = pd.read_parquet(_file(d, "summary.parquet"), columns=["x_mm", "y_mm", "z_mm"])
+    xs, ys = np.unique(P["x_mm"].round(9)), np.unique(P["y_mm"].round(9))
+    if len(xs) < 2 or len(ys) < 2 or len(xs) * len(ys) != len(P) or \
+            np.ptp(P["z_mm"]) > 1e-9 * max(1.0, float(np.abs(P["z_mm"]).max())):
+        return None
+    ix = np.searchsorted(xs, P["x_mm"].round(9))
+    iy = np.searchsorted(ys, P["y_mm"].round(9))
+    plt = _plt()
+    fig, axes = plt.subplots(1, 3, figsize=(14, 4.4))
+    for ax, a in zip(axes, "xyz"):
+        Z = np.full((len(ys), len(xs)), np.nan)
+        Z[iy, ix] = S[f"k{a}_N_per_mm"].to_numpy()
+        cs = ax.contourf(xs, ys, Z, levels=14, cmap="viridis")
+        fig.colorbar(cs, ax=ax, label=f"k{a} [N/mm]")
+        ax.set_xlabel("x [mm]")
+        ax.set_ylabel("y [mm]")
+        ax.set_aspect("equal")
+        ax.set_title(f"{a.upper()} stiffness")
+    fig.suptitle(f"{rec['name']}: stiffness map over the section z = "
+                 f"{float(P['z_mm'].iloc[0]):g} mm")
+    fig.tight_layout()
+    return _save(fig, out / "stiffness_map.png")

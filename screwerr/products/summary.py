@@ -46,7 +46,7 @@ def summary_columns(run: Finished) -> dict[str, np.ndarray]:
     data["count"] = np.asarray(res["count"], dtype=np.int64)
     if plan.parallel and plan.model != "linear":
         data["not_converged"] = run.samples - data["count"]
-    for c in plan.columns:
+    for c in plan.report_columns:
         for st in STATS:
             data[f"{c}_{st}"] = res[f"{c}_{st}"]
         for end in ("p99_ci_low", "p99_ci_high"):

@@ -59,7 +59,7 @@ def regions(sources) -> dict:
                 centre += [0.0, 0.0, 0.0]
                 half += [0.0, 0.0, 0.0]
                 col += 3
-        else:
+        elif src.screws or src.kind != "payload":   # a payload mass drives no screw
             for p in src.params:
                 lo, hi = p.dist.region()
                 centre.append(0.5 * (lo + hi))
@@ -69,8 +69,11 @@ def regions(sources) -> dict:
 
 
 def component_extremes(J: np.ndarray, reg: dict) -> tuple[np.ndarray, np.ndarray]:
-    """First-order minimum and maximum of every row of J (P, R, m): (P, R) each."""
+    """First-order minimum and maximum of every row of J (P, R, m): (P, R) each (plus
+    the region's constant ``offset`` (P, R), where it has one)."""
     c = J @ reg["centre"]
+    if reg.get("offset") is not None:
+        c = c + reg["offset"]
     spread = np.abs(J) @ reg["half"]
     for cols, r in reg["discs"]:
         spread = spread + r * np.linalg.norm(J[:, :, list(cols)], axis=-1)
@@ -237,31 +240,61 @@ def extreme_delta(J3: np.ndarray, reg: dict, u: np.ndarray) -> np.ndarray:
     return delta
 
 
-def _exact_at(prop, delta: np.ndarray, col: int) -> np.ndarray:
-    """Column ``col`` of the exact model at pose p for screw magnitudes delta[p]: (P,)."""
+def _exact_at(prop, delta: np.ndarray, col: int, deflection=None) -> np.ndarray:
+    """Column ``col`` of the exact model at pose p for screw magnitudes delta[p]: (P,);
+    with ``deflection`` (P, 6) the total with that elastic deflection at each pose."""
+    from screwerr.propagation.elastic import compose
+
     P = delta.shape[0]
     ex = np.empty(P)
     for k0 in range(0, P, 128):
         k1 = min(P, k0 + 128)
         vals = prop.exact(np.ascontiguousarray(delta[k0:k1]))
-        ex[k0:k1] = vals[np.arange(k1 - k0), np.arange(k0, k1), col]
+        rows = vals[np.arange(k1 - k0), np.arange(k0, k1), :8]
+        if deflection is not None:
+            rows = compose(rows, deflection[k0:k1])
+        ex[k0:k1] = rows[:, col]
     return ex
 
 
-def worst_case(prop, sources, rtol: float = 1e-9) -> dict:
+def elastic_region(J: np.ndarray, reg: dict, elastic) -> tuple[np.ndarray, dict]:
+    """The error Jacobian and region with the elastic deflection: its deterministic part
+    a constant offset, a random payload mass one more segment (its band) along the
+    deflection per kg."""
+    reg = dict(reg)
+    if elastic.random:
+        lo, hi = elastic.mass_region
+        J = np.concatenate([J, elastic.d_per_kg[:, :, None]], axis=2)
+        reg["centre"] = np.append(reg["centre"], 0.5 * (lo + hi))
+        reg["half"] = np.append(reg["half"], 0.5 * (hi - lo))
+        reg["offset"] = elastic.d_fixed
+    else:
+        reg["offset"] = elastic.d_nominal
+    return J, reg
+
+
+def worst_case(prop, sources, rtol: float = 1e-9, elastic=None) -> dict:
     """Per-pose worst case: first-order component extremes ``wc_min``/``wc_max``
     (P, 6; rows dx, dy, dz, rx, ry, rz), certified maximal norms ``dpos_mm_wc``,
     ``drot_rad_wc`` with their upper bounds, and the exact model's norms at the
     first-order extreme points, ``dpos_mm_wc_exact``, ``drot_rad_wc_exact`` (P,; the
-    larger of the two where the region is symmetric about the origin)."""
+    larger of the two where the region is symmetric about the origin). With
+    ``elastic`` (:class:`~screwerr.propagation.elastic.Elastic`) the total error: the
+    deflection's deterministic part an offset, a random payload's band a segment."""
     J = prop.jacobian
+    m = J.shape[2]
     reg = regions(sources)
+    if elastic is not None:
+        J, reg = elastic_region(J, reg, elastic)
+    offset = reg.get("offset")
     out = {}
     out["wc_min"], out["wc_max"] = component_extremes(J, reg)
     P = J.shape[0]
     for name, rows, col in (("dpos_mm", slice(0, 3), 3), ("drot_rad", slice(3, 6), 7)):
         J3 = np.ascontiguousarray(J[:, rows, :])
         c = J3 @ reg["centre"]
+        if offset is not None:
+            c = c + offset[:, rows]
         Bs = [r * J3[:, :, list(cols)] for cols, r in reg["discs"]]
         res = {"value": np.empty(P), "upper": np.empty(P), "u": np.empty((P, 3))}
         for k0 in range(0, P, POSE_CHUNK):           # the patches of a few poses at once
@@ -272,12 +305,16 @@ def worst_case(prop, sources, rtol: float = 1e-9) -> dict:
         out[f"{name}_wc"] = res["value"]
         out[f"{name}_wc_upper"] = res["upper"]
         delta = extreme_delta(J3, reg, res["u"])
-        ex = _exact_at(prop, delta, col)
+        defl = None
+        if elastic is not None:
+            defl = offset + delta[:, m:m + 1] * elastic.d_per_kg if elastic.random \
+                else offset
+        ex = _exact_at(prop, delta[:, :m], col, defl)
         # a region symmetric about the origin has its first-order maximum at u and -u:
         # the exact model at the worse of the two extreme points
         sym = ~np.any(c, axis=1)
         if sym.any():
-            ex[sym] = np.fmax(ex[sym], _exact_at(prop, -delta, col)[sym])
+            ex[sym] = np.fmax(ex[sym], _exact_at(prop, -delta[:, :m], col)[sym])
         out[f"{name}_wc_exact"] = ex
     return out
 
@@ -291,7 +328,7 @@ class WorstCase(Product):
         from screwerr.results.writers import units_from_columns, write_parquet
 
         plan, t_s = self.plan, run.t_s
-        wc = worst_case(plan.propagator, plan.sources)
+        wc = worst_case(plan.propagator, plan.sources, elastic=plan.elastic)
         table = {"pose": np.arange(run.n_poses, dtype=np.int64), "t_s": t_s}
         for k, c in enumerate(("dx_mm", "dy_mm", "dz_mm", "rx_rad", "ry_rad", "rz_rad")):
             table[f"{c}_wc_min"] = wc["wc_min"][:, k]

@@ -234,6 +234,16 @@ class Target:
     xi: np.ndarray
 
 
+@dataclass(frozen=True)
+class LinkSite:
+    """Where a link (a body between two joints) lies in one limb: from the ``proximal``
+    slot's origin to the ``distal`` slot's origin (MODEL.md 6; beams, link masses)."""
+
+    limb: int
+    proximal: Slot
+    distal: Slot
+
+
 @dataclass
 class SiteParam:
     """A structural parameter a user can tolerance: quantity kind and its targets."""
@@ -254,7 +264,8 @@ class ParallelMechanism:
     ``structural[selector][name][param] -> SiteParam``; ``actuation[name] -> targets``
     (unit screws of the actuated joint's variable); ``revolute[name] -> targets``
     (the slot of the joint frame, z along the axis, where clearance acts);
-    ``balls[name] -> target`` (the slot at the ball centre).
+    ``balls[name] -> target`` (the slot at the ball centre); ``links[name] ->``
+    :class:`LinkSite` per limb carrying the link (a Delta arm: one per rod).
     """
 
     kind: str
@@ -271,6 +282,7 @@ class ParallelMechanism:
     balls: dict[str, Target] = field(default_factory=dict)
     description: dict = field(default_factory=dict)
     pose_from_tool: object = None      # callable tool points (P, 3) -> platform poses
+    links: dict[str, list[LinkSite]] = field(default_factory=dict)
 
     @property
     def dof(self) -> int:
@@ -360,6 +372,7 @@ def delta(R: float, r: float, La: float, Lb: float, a1: float, a2: float, *,
     Six limbs ``c<i>.rod<k>``: arm R joint (actuator ``c<i>``, angle from the base plane,
     positive towards +z), elbow ball, rod, platform ball.  Home: arms horizontal, the
     platform centred at ``z_home = sqrt(Lb^2 - (R + La - r)^2 - (a1 - a2)^2)``.
+    Links: ``c<i>.arm`` (pivot -> arm end, shared by both rods), ``c<i>.rod<k>``.
     """
     h2 = Lb ** 2 - (R + La - r) ** 2 - (a1 - a2) ** 2
     if h2 <= 0:
@@ -368,7 +381,7 @@ def delta(R: float, r: float, La: float, Lb: float, a1: float, a2: float, *,
     z_home = float(np.sqrt(h2))
     home = lie.trans(0.0, 0.0, z_home)
     ez = np.array([0.0, 0.0, 1.0])
-    limbs, sites, balls = [], {}, {}
+    limbs, sites, balls, links = [], {}, {}, {}
     for i in range(3):
         phi = 2.0 * np.pi * i / 3.0
         u = np.array([np.cos(phi), np.sin(phi), 0.0])
@@ -383,6 +396,7 @@ def delta(R: float, r: float, La: float, Lb: float, a1: float, a2: float, *,
             b.goto(frame_axes(np.column_stack([u, ez, -t]), R * u))     # z = arm axis = -t
             b.site("pivot")
             b.revolute("arm", 0.0, actuator=c)
+            b.site("@arm.post")
             b.goto(b.current @ lie.trans_x(La))
             b.site("La")
             b.goto(b.current @ lie.trans_z(-sgn * a1))                   # ball at +-a1 t
@@ -393,6 +407,7 @@ def delta(R: float, r: float, La: float, Lb: float, a1: float, a2: float, *,
             d = (ball_p - elbow) / np.linalg.norm(ball_p - elbow)
             b.spherical("elbow", spin_axis=d)
             b.goto(frame_z(d, elbow, x_hint=u))
+            b.site("@rod.start")
             b.goto(b.current @ lie.trans_z(Lb))
             b.site("Lb")
             b.spherical("platform", spin_axis=d)
@@ -411,9 +426,13 @@ def delta(R: float, r: float, La: float, Lb: float, a1: float, a2: float, *,
             _add(sites, "rods", rod, "Lb", "length", Target(li, lb.sites["Lb"], SCREW6["vz"]))
             balls[f"{rod}.elbow"] = Target(li, lb.sites["ball.elbow"], np.zeros(6))
             balls[f"{rod}.platform"] = Target(li, lb.sites["ball.platform"], np.zeros(6))
+            links.setdefault(f"{c}.arm", []).append(
+                LinkSite(li, lb.sites["@arm.post"], lb.sites["La"]))
+            links[rod] = [LinkSite(li, lb.sites["@rod.start"], lb.sites["Lb"])]
     mech = assemble("delta", limbs, tool=tool, home=home, structural=sites, balls=balls,
                     description={"R": R, "r": r, "La": La, "Lb": Lb, "a1": a1, "a2": a2,
                                  "z_home": z_home})
+    mech.links = dict(sorted(links.items()))
     # the arm pivot's clearance, named by chain: both rods' limbs carry the same pin
     mech.revolute = {}
     for i in range(3):
@@ -430,12 +449,12 @@ def gough_stewart(base_points, platform_points, home, *, tool=None) -> ParallelM
     base_points (6, 3) base frame, platform_points (6, 3) platform frame (mm); home: the
     platform pose (4, 4) at which the leg lengths are the P joints' home values.  Legs
     ``l1 .. l6``: U at the base (actuator-free), P (actuator ``l<i>``, the leg length),
-    S at the platform.
+    S at the platform.  Links ``l<i>``: U centre -> S centre (the leg length).
     """
     B = np.asarray(base_points, float)
     Pp = np.asarray(platform_points, float)
     home = np.asarray(home, float)
-    limbs, sites, balls = [], {}, {}
+    limbs, sites, balls, links = [], {}, {}, {}
     for i in range(len(B)):
         name = f"l{i + 1}"
         pw = home[:3, :3] @ Pp[i] + home[:3, 3]
@@ -468,9 +487,12 @@ def gough_stewart(base_points, platform_points, home, *, tool=None) -> ParallelM
                  Target(i, lb.sites["anchor"], -SCREW6["v" + ax]))
         _add(sites, "legs", name, "L0", "length", Target(i, lb.sites["L0"], SCREW6["vz"]))
         balls[f"{name}.platform"] = Target(i, lb.sites["ball.platform"], np.zeros(6))
-    return assemble("gough-stewart", limbs, tool=tool, home=home, structural=sites,
+        links[name] = [LinkSite(i, lb.sites["leg"], lb.sites["L0"])]
+    mech = assemble("gough-stewart", limbs, tool=tool, home=home, structural=sites,
                     balls=balls, description={"base_points": B.tolist(),
                                               "platform_points": Pp.tolist()})
+    mech.links = links
+    return mech
 
 
 def hexagon_points(radius: float, angles_deg) -> np.ndarray:
@@ -496,11 +518,12 @@ def rupu(R: float, r: float, ls: float, height: float, *, base_angles=(0, 120, 2
     extendible link: the C joint, keeping the linkage plane vertical); extendible link,
     P (actuator ``c<i>.extend``, its length); U at the platform anchor ``P_i = r u_i'``
     (the A joint, two axes normal to the link).  Home: platform at ``height`` above the
-    base centre, swing links pointing at the centre.
+    base centre, swing links pointing at the centre.  Links ``c<i>.swing`` (O -> B),
+    ``c<i>.link`` (B -> P_i, the extendible link).
     """
     home = lie.trans(0.0, 0.0, height)
     ez = np.array([0.0, 0.0, 1.0])
-    limbs, sites = [], {}
+    limbs, sites, links = [], {}, {}
     for i, (ab, ap) in enumerate(zip(np.radians(base_angles), np.radians(platform_angles))):
         c = f"c{i + 1}"
         u = np.array([np.cos(ab), np.sin(ab), 0.0])
@@ -519,16 +542,19 @@ def rupu(R: float, r: float, ls: float, height: float, *, base_angles=(0, 120, 2
         b.goto(frame_axes(np.column_stack([x_sw, n, ez]), O))
         b.site("O")
         b.revolute("swing", 0.0, actuator=f"{c}.swing")
+        b.site("@swing.post")
         b.goto(b.current @ lie.trans_x(ls))
         b.site("ls")
         b.goto(frame_z(n, Bp, x_hint=x_sw))
         b.revolute("b1")
         b.goto(frame_z(d, Bp, x_hint=n))
         b.revolute("b2")
+        b.site("@link.start")
         b.prismatic("extend", le, actuator=f"{c}.extend")
         b.site("le")
         a2 = np.cross(d, n)
         b.goto(frame_z(n, Pw, x_hint=d))
+        b.site("@link.end")
         b.revolute("p1")
         b.goto(frame_z(a2, Pw, x_hint=n))
         b.revolute("p2")
@@ -545,8 +571,12 @@ def rupu(R: float, r: float, ls: float, height: float, *, base_angles=(0, 120, 2
                                                                  SCREW6["v" + ax]))
             _add(sites, "chains", c, f"p{ax}", "length", Target(i, lb.sites["r"],
                                                                  -SCREW6["v" + ax]))
-    return assemble("rupu", limbs, tool=tool, home=home, structural=sites,
+        links[f"{c}.swing"] = [LinkSite(i, lb.sites["@swing.post"], lb.sites["ls"])]
+        links[f"{c}.link"] = [LinkSite(i, lb.sites["@link.start"], lb.sites["@link.end"])]
+    mech = assemble("rupu", limbs, tool=tool, home=home, structural=sites,
                     description={"R": R, "r": r, "ls": ls, "height": height})
+    mech.links = links
+    return mech
 
 
 # -- spherical 2-DOF gearshift ----------------------------------------------------------------------
@@ -610,12 +640,14 @@ def generic(limbs_spec: list[dict], home, *, tool=None, spherical=False, centre=
     "axis" (3,) (R, P; U: "axes" (2, 3); S: optional "spin"), "actuator" (name|None),
     "home" (float, R/P)}]}]``; home: platform pose (4, 4).  Sites per joint: structural
     twist ``wx .. vz`` at the joint's frame (z along its axis; S and U: the base-aligned
-    frame at the centre); revolute clearance for R and U; ball clearance for S.
+    frame at the centre); revolute clearance for R and U; ball clearance for S.  Links
+    ``<limb>.<A>-<B>`` for consecutive joints at different points (A's point -> B's).
     """
     home = np.asarray(home, float)
-    limbs, sites, balls = [], {}, {}
+    limbs, sites, balls, links = [], {}, {}, {}
     for i, ls_ in enumerate(limbs_spec):
         b = LimbBuilder(ls_["name"])
+        prev = None                     # (name, point) of the joint before
         for j in ls_["joints"]:
             p = np.asarray(j["point"], float)
             jt = j["type"]
@@ -635,6 +667,12 @@ def generic(limbs_spec: list[dict], home, *, tool=None, spherical=False, centre=
                 b.spherical(j["name"], spin_axis=j.get("spin"))
                 balls[f"{ls_['name']}.{j['name']}"] = Target(i, b.sites[j["name"]],
                                                              np.zeros(6))
+            # the body before this joint, from the joint before's point (its site there:
+            # for a P joint the point stays on the cylinder, so a leg spans both parts)
+            if prev is not None and not np.array_equal(prev[1], p):
+                links[f"{ls_['name']}.{prev[0]}-{j['name']}"] = [
+                    LinkSite(i, b.sites[prev[0]], b.sites[j["name"]])]
+            prev = (j["name"], p)
         limbs.append(b.build(home))
         lb = limbs[-1]
         for g in lb.groups:
@@ -642,5 +680,7 @@ def generic(limbs_spec: list[dict], home, *, tool=None, spherical=False, centre=
                 _add(sites, "joints", f"{lb.name}.{g.name}", pn,
                      "angle" if pn[0] == "w" else "length",
                      Target(i, lb.sites[g.name], SCREW6[pn]))
-    return assemble(name, limbs, tool=tool, home=home, spherical=spherical, centre=centre,
+    mech = assemble(name, limbs, tool=tool, home=home, spherical=spherical, centre=centre,
                     structural=sites, balls=balls)
+    mech.links = links
+    return mech

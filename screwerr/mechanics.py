@@ -1,0 +1,165 @@
+"""Loads and compliance of one study (MODEL.md 6): config -> elements, compliance and
+loads per pose -> the elastic deflection every sample-pose adds.
+
+``prepare_mechanics`` wires the rooms together (like :mod:`screwerr.study`, whose
+``prepare`` calls it): the elements of :mod:`screwerr.model.elastic`, the compliance of
+:mod:`screwerr.propagation.compliance`, the wrench and actuator efforts of
+:mod:`screwerr.propagation.loads`, and :class:`~screwerr.propagation.elastic.Elastic`,
+which the engine composes into every block. A config with loads but no compliance
+reports the loads (and the error columns stay geometric); compliance without loads
+reports the stiffness.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from screwerr.errors import ConfigError
+
+
+@dataclass
+class Mechanics:
+    """compliance: the :class:`~screwerr.propagation.compliance.Compliance` along the
+    trajectory (or None); wrench: (P, 6) tool-point wrench at the nominal payload mass
+    (N, N*mm) (or None); efforts: (P, n_act) with ``effort_columns`` (loads.parquet
+    names); elastic: the deflection composed into the errors (both given), or None;
+    work: ``[(entry, element, (P,) share of w . C w)]`` for the contributions."""
+
+    compliance: object = None
+    wrench: np.ndarray | None = None
+    efforts: np.ndarray | None = None
+    effort_columns: list[str] = field(default_factory=list)
+    elastic: object = None
+    work: list = field(default_factory=list)
+    loads_record: dict = field(default_factory=dict)
+
+
+def effort_columns(names: list[str], types: list[str]) -> list[str]:
+    """``tau_<joint>_Nmm`` (revolute) or ``f_<joint>_N`` (prismatic) per actuated joint."""
+    return [f"tau_{n}_Nmm" if t == "R" else f"f_{n}_N" for n, t in zip(names, types)]
+
+
+def _beams(comp) -> list:
+    """``[(links, section properties, label)]`` of ``compliance.beams`` (each entry's
+    links resolved by the config; E, G, A, Iy, Iz, J its attributes)."""
+    return [(b.link_list, b, b.label) for b in comp.beams]
+
+
+def _labelled(elems, labels: dict):
+    """Each joint/actuator element named after the config entry that gave its
+    stiffness (``compliance.joints.all``, ``compliance.joints.j2``)."""
+    for e in elems:
+        if e.name in labels and not hasattr(e, "sites"):
+            e.source = labels[e.name]
+    return elems
+
+
+def prepare_mechanics(cfg, plan_parts: dict) -> Mechanics | None:
+    """The loads and compliance of a validated config (None without either key).
+
+    ``plan_parts``: ``chain`` (a serial chain or None), ``prop`` (the propagator),
+    ``trajectory``, ``params`` (the sampled parameters, the payload mass last when it is
+    random). Bad input (a free direction at a pose, an untimed trajectory with inertial
+    loads) raises ConfigError naming the key."""
+    from screwerr.model import elastic as el
+    from screwerr.propagation import compliance as cp
+    from screwerr.propagation import loads as ld
+    from screwerr.propagation.closure import PoseError
+    from screwerr.propagation.elastic import Elastic
+
+    loads, comp = cfg.loads, cfg.compliance
+    if loads is None and comp is None:
+        return None
+    chain, prop, traj = plan_parts["chain"], plan_parts["prop"], plan_parts["trajectory"]
+    where = str(cfg.source_path)
+    out = Mechanics()
+    if comp is not None:
+        try:
+            if chain is not None:
+                elems = _labelled(el.serial_elements(chain, comp.joint_stiffness,
+                                                     _beams(comp)), comp.joint_labels)
+                out.compliance = cp.serial_compliance(chain, prop.q, elems)
+            else:
+                elems = _labelled(el.parallel_elements(prop.mech, comp.actuator_stiffness,
+                                                       _beams(comp)), comp.actuator_labels)
+                out.compliance = cp.parallel_compliance(prop.mech, prop.q_nom, prop.X,
+                                                        prop.mech.tool, elems)
+        except PoseError as exc:
+            raise ConfigError(f"{exc}; with compliance: the mechanism is not stiff "
+                              f"against every wrench there", file=where,
+                              path="compliance") from None
+        except (KeyError, ValueError) as exc:
+            msg = exc.args[0] if isinstance(exc, KeyError) and exc.args else str(exc)
+            raise ConfigError(str(msg), file=where, path="compliance") from None
+    if loads is not None:
+        t = traj.t_s
+        pay = loads.payload
+        mass = float(pay.mass) if pay is not None else 0.0
+        try:
+            w_fixed, w_per_kg = ld.payload_wrench(
+                prop.nominal, t, mass, np.asarray(pay.cog, float) if pay else np.zeros(3),
+                pay.inertia_matrix() if pay else None, np.asarray(loads.gravity, float),
+                loads.inertial, _external(loads.wrench))
+        except ValueError as exc:
+            raise ConfigError(str(exc), file=where, path="loads.inertial") from None
+        w_nom = w_fixed + mass * w_per_kg
+        out.wrench = w_nom
+        links = _links(loads)
+        if chain is not None:
+            out.efforts = ld.serial_efforts(chain, prop.q, t, w_nom, links,
+                                            np.asarray(loads.gravity, float), loads.inertial)
+            out.effort_columns = effort_columns(chain.joint_names, chain.joint_types)
+        else:
+            out.efforts = ld.parallel_efforts(prop, t_s=t, w_tool=w_nom, links=links,
+                                              gravity=np.asarray(loads.gravity, float),
+                                              inertial=loads.inertial)
+            out.effort_columns = effort_columns(prop.mech.actuators,
+                                                prop.mech.actuator_types)
+        out.loads_record = {"payload_mass_kg": mass,
+                            "random_payload": bool(pay is not None and
+                                                   pay.mass_dist is not None),
+                            "inertial": bool(loads.inertial),
+                            "gravity_m_s2": [float(g) / 1000.0 for g in loads.gravity]}
+        if out.compliance is not None:
+            C = out.compliance.C
+            params = plan_parts["params"]
+            random = pay is not None and pay.mass_dist is not None
+            d_fixed = np.einsum("pij,pj->pi", C, w_fixed if random else w_nom)
+            mp = None
+            region = (mass, mass)
+            if random:
+                mp = [p.name for p in params].index("loads.payload.mass_kg")
+                region = tuple(float(v) for v in pay.mass_dist.region())
+            out.elastic = Elastic(d_fixed, np.einsum("pij,pj->pi", C, w_per_kg)
+                                  if random else None, mp, mass, region)
+            out.work = element_work(out.compliance, w_nom)
+    return out
+
+
+def element_work(comp, w: np.ndarray) -> list:
+    """Per element ``(entry, name, (P,) (D_e w) . c_e (D_e w))``: its share of the
+    compliance work ``w . C w`` (N*mm), twice its strain energy; the shares sum to it."""
+    W = comp.work(w)
+    return [(src, name, W[:, k]) for k, (name, src) in enumerate(zip(comp.names,
+                                                                    comp.sources))]
+
+
+def _external(wrench):
+    if wrench is None:
+        return None
+    return {"force": np.asarray(wrench.force, float),
+            "torque": np.asarray(wrench.torque, float), "frame": wrench.frame}
+
+
+def _links(loads) -> dict | None:
+    links = getattr(loads, "links", None)
+    if not links:
+        return None
+    masses = loads.link_masses
+    out = {}
+    for k, v in masses.items():
+        cog = v.cog_point if v.cog_point is not None else v.cog_fraction
+        out[k] = {"mass": float(v.mass), "cog": cog, "inertia": v.inertia_matrix()}
+    return out

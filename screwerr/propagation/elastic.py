@@ -1,0 +1,210 @@
+"""The elastic deflection under load, composed with the geometric error (MODEL.md 6).
+
+Per pose the tool deflects by ``d = C(q) w(q)`` (tool-point form: dx, dy, dz in mm and
+the rotation vector rx, ry, rz in rad, base axes).  With a random payload mass ``m`` per
+sample, ``w = w_fixed + m w_per_kg`` and so ``d(s, p) = d_fixed(p) + m_s d_per_kg(p)``.
+
+The deflection acts on the loaded (geometrically perturbed) tool: the tool point moves by
+``d_pos`` and the tool turns by ``exp(r_el)`` after the geometric error, so the total
+error is ``dp = dp_geo + dp_el`` and ``r = log(exp(r_el) exp(r_geo))``, here by the
+Baker–Campbell–Hausdorff series to second order, ``r_el + r_geo + r_el x r_geo / 2``:
+the third-order remainder (below ``|r|^3 / 12``, 1e-13 rad for 1e-4 rad errors) is far
+below the linear elastic model's own second-order error.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numba import njit
+
+EL_COLUMNS = ["dx_el_mm", "dy_el_mm", "dz_el_mm", "dpos_el_mm", "rx_el_rad", "ry_el_rad",
+              "rz_el_rad", "drot_el_rad"]
+STATS = ("mean", "std", "min", "max", "p50", "p95", "p99")
+
+
+@dataclass
+class Elastic:
+    """What a run with loads and compliance adds to every sample-pose.
+
+    d_fixed: (P, 6) deflection of the loads that do not scale with a random payload mass
+    (with a deterministic payload: all of it); d_per_kg: (P, 6) deflection per kg of a
+    random payload, or None; mass_param: the column of the payload mass in the sampled
+    parameters (random payload), or None; mass: the payload's nominal (mean) mass, kg.
+    """
+
+    d_fixed: np.ndarray
+    d_per_kg: np.ndarray | None = None
+    mass_param: int | None = None
+    mass: float = 0.0
+    mass_region: tuple[float, float] = (0.0, 0.0)   # the random mass's tolerance band
+
+    @property
+    def random(self) -> bool:
+        return self.mass_param is not None
+
+    @property
+    def d_nominal(self) -> np.ndarray:
+        """(P, 6) the deflection at the nominal (mean) payload mass."""
+        if self.d_per_kg is None:
+            return self.d_fixed
+        return self.d_fixed + self.mass * self.d_per_kg
+
+    def operands(self, x: np.ndarray | None, groups, el_col: int) -> tuple:
+        """The operands of :func:`compose_rows` after the model's columns: ``(d0, dk,
+        mass, groups, el_col)`` for sampled parameters ``x`` (S, n_params)."""
+        if self.random:
+            mass = np.ascontiguousarray(x[:, self.mass_param])
+            dk = self.d_per_kg
+        else:
+            mass, dk = np.zeros(0), np.zeros((0, 6))
+        return (np.ascontiguousarray(self.d_fixed if self.random else self.d_nominal),
+                np.ascontiguousarray(dk), mass, np.asarray(groups, np.int64), int(el_col))
+
+    def constant_columns(self) -> dict[str, np.ndarray]:
+        """The elastic columns of a deterministic load, (P,) each."""
+        return deflection_columns(self.d_nominal)
+
+    def constant_stats(self) -> dict[str, np.ndarray]:
+        """``<col>_<stat>`` of the constant elastic columns: every statistic is the value,
+        the standard deviation 0."""
+        out = {}
+        for c, v in self.constant_columns().items():
+            for st in STATS:
+                out[f"{c}_{st}"] = np.zeros_like(v) if st == "std" else v.copy()
+        return out
+
+
+def deflection_columns(d: np.ndarray) -> dict[str, np.ndarray]:
+    """Deflections (..., 6) -> the eight elastic columns (...,) (with the norms)."""
+    d = np.asarray(d, float)
+    return {"dx_el_mm": d[..., 0], "dy_el_mm": d[..., 1], "dz_el_mm": d[..., 2],
+            "dpos_el_mm": np.linalg.norm(d[..., :3], axis=-1),
+            "rx_el_rad": d[..., 3], "ry_el_rad": d[..., 4], "rz_el_rad": d[..., 5],
+            "drot_el_rad": np.linalg.norm(d[..., 3:], axis=-1)}
+
+
+def compose(geo: np.ndarray, d: np.ndarray) -> np.ndarray:
+    """Total error of geometric errors geo (..., 8) (dx, dy, dz, dpos, rx, ry, rz, drot)
+    and deflections d (..., 6), numpy (the compiled kernel's oracle)."""
+    dp = geo[..., 0:3] + d[..., 0:3]
+    rg, re = geo[..., 4:7], d[..., 3:6]
+    r = re + rg + 0.5 * np.cross(re, rg)
+    return np.concatenate([dp, np.linalg.norm(dp, axis=-1, keepdims=True), r,
+                           np.linalg.norm(r, axis=-1, keepdims=True)], axis=-1)
+
+
+@njit(cache=True, nogil=True)
+def compose_rows(vals, i0, i1, d0, dk, mass, groups, el_col):  # pragma: no cover
+    """Rows ``i0:i1`` of vals (S, P, C): each 8-column error group starting at a column
+    of ``groups`` becomes the total with the deflection ``d0[p] + mass[s] dk[p]``
+    (``dk`` empty: ``d0`` alone); with ``el_col >= 0`` the deflection's eight columns are
+    written there."""
+    for g in groups:
+        if dk.shape[0] == 0:
+            _compose_fixed(vals, i0, i1, d0, g)
+        else:
+            _compose_random(vals, i0, i1, d0, dk, mass, g)
+    if el_col >= 0 and dk.shape[0] > 0:
+        _deflection(vals, i0, i1, d0, dk, mass, el_col)
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _total(vals, s, p, g, ex, ey, ez, ax, ay, az):  # pragma: no cover
+    x = vals[s, p, g] + ex
+    y = vals[s, p, g + 1] + ey
+    z = vals[s, p, g + 2] + ez
+    bx = vals[s, p, g + 4]
+    by = vals[s, p, g + 5]
+    bz = vals[s, p, g + 6]
+    rx = ax + bx + 0.5 * (ay * bz - az * by)
+    ry = ay + by + 0.5 * (az * bx - ax * bz)
+    rz = az + bz + 0.5 * (ax * by - ay * bx)
+    vals[s, p, g] = x
+    vals[s, p, g + 1] = y
+    vals[s, p, g + 2] = z
+    vals[s, p, g + 3] = np.sqrt(x * x + y * y + z * z)
+    vals[s, p, g + 4] = rx
+    vals[s, p, g + 5] = ry
+    vals[s, p, g + 6] = rz
+    vals[s, p, g + 7] = np.sqrt(rx * rx + ry * ry + rz * rz)
+
+
+@njit(cache=True, nogil=True)
+def _compose_fixed(vals, i0, i1, d0, g):  # pragma: no cover
+    for s in range(i0, i1):
+        for p in range(vals.shape[1]):
+            _total(vals, s, p, g, d0[p, 0], d0[p, 1], d0[p, 2], d0[p, 3], d0[p, 4],
+                   d0[p, 5])
+
+
+@njit(cache=True, nogil=True)
+def _compose_random(vals, i0, i1, d0, dk, mass, g):  # pragma: no cover
+    for s in range(i0, i1):
+        m = mass[s]
+        for p in range(vals.shape[1]):
+            _total(vals, s, p, g, d0[p, 0] + m * dk[p, 0], d0[p, 1] + m * dk[p, 1],
+                   d0[p, 2] + m * dk[p, 2], d0[p, 3] + m * dk[p, 3],
+                   d0[p, 4] + m * dk[p, 4], d0[p, 5] + m * dk[p, 5])
+
+
+@njit(cache=True, nogil=True)
+def _deflection(vals, i0, i1, d0, dk, mass, c):  # pragma: no cover
+    for s in range(i0, i1):
+        m = mass[s]
+        for p in range(vals.shape[1]):
+            ex = d0[p, 0] + m * dk[p, 0]
+            ey = d0[p, 1] + m * dk[p, 1]
+            ez = d0[p, 2] + m * dk[p, 2]
+            ax = d0[p, 3] + m * dk[p, 3]
+            ay = d0[p, 4] + m * dk[p, 4]
+            az = d0[p, 5] + m * dk[p, 5]
+            vals[s, p, c] = ex
+            vals[s, p, c + 1] = ey
+            vals[s, p, c + 2] = ez
+            vals[s, p, c + 3] = np.sqrt(ex * ex + ey * ey + ez * ez)
+            vals[s, p, c + 4] = ax
+            vals[s, p, c + 5] = ay
+            vals[s, p, c + 6] = az
+            vals[s, p, c + 7] = np.sqrt(ax * ax + ay * ay + az * az)
+
+
+def linear_operands(el: Elastic, B: np.ndarray) -> np.ndarray:
+    """The first-order model's matrix ``B`` (r, P * 6) with the composition of a
+    deterministic deflection folded in: the rotation rows of pose p times
+    ``(I + [r_el]x / 2)^T``, so that ``delta @ B'`` plus the deflection (added in
+    :func:`linear_finish_offset`) is :func:`compose` of the first-order error, which is
+    linear in it: ``r = r_el + (I + [r_el]x / 2) r_geo``, ``dp = dp_geo + dp_el``."""
+    P = el.d_nominal.shape[0]
+    r = el.d_nominal[:, 3:]
+    K = np.zeros((P, 3, 3))
+    K[:, 0, 1], K[:, 0, 2], K[:, 1, 2] = -r[:, 2], r[:, 1], -r[:, 0]
+    K[:, 1, 0], K[:, 2, 0], K[:, 2, 1] = r[:, 2], -r[:, 1], r[:, 0]
+    M = np.eye(3)[None] + 0.5 * K                              # (P, 3, 3)
+    Bp = B.reshape(B.shape[0], P, 6).copy()
+    Bp[:, :, 3:] = np.einsum("rpj,pij->rpi", B.reshape(B.shape[0], P, 6)[:, :, 3:], M)
+    return np.ascontiguousarray(Bp.reshape(B.shape))
+
+
+@njit(cache=True, nogil=True, inline="always")
+def linear_finish_offset(G, out, d):  # pragma: no cover
+    """First-order components G (S, P, 6) plus the deflection d (P, 6) -> out (S, P, 8)
+    (:func:`screwerr.propagation.serial_kernels.linear_finish` with the offset)."""
+    S, P = G.shape[0], G.shape[1]
+    for s in range(S):
+        for p in range(P):
+            dx = G[s, p, 0] + d[p, 0]
+            dy = G[s, p, 1] + d[p, 1]
+            dz = G[s, p, 2] + d[p, 2]
+            rx = G[s, p, 3] + d[p, 3]
+            ry = G[s, p, 4] + d[p, 4]
+            rz = G[s, p, 5] + d[p, 5]
+            out[s, p, 0] = dx
+            out[s, p, 1] = dy
+            out[s, p, 2] = dz
+            out[s, p, 3] = np.sqrt(dx * dx + dy * dy + dz * dz)
+            out[s, p, 4] = rx
+            out[s, p, 5] = ry
+            out[s, p, 6] = rz
+            out[s, p, 7] = np.sqrt(rx * rx + ry * ry + rz * rz)
