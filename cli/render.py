@@ -312,7 +312,7 @@ def _run_summary(rec: _Rec, out_dir: str | None, emit) -> None:
     if "dpos_el_mm" in rec["columns"]:
         emit("dx .. |dr|: the total error, geometric and elastic; the elastic rows: the "
              "deflection under load alone", style="dim")
-        elastic_summary(rec, emit)
+    elastic_summary(rec, emit)
     q = rec.get("quantiles")
     if q and q["method"] != "exact":
         eb = q["error_bound"]
@@ -401,10 +401,12 @@ def _run_summary(rec: _Rec, out_dir: str | None, emit) -> None:
 def elastic_summary(rec: _Rec, emit) -> None:
     """The elastic budget beside the geometric one, the least stiffness and the largest
     effort of every actuator."""
-    tm = rec["trajectory_max"]
-    el_p, el_r = tm["dpos_el_mm"]["max"], tm["drot_el_rad"]["max"]
-    emit(f"elastic deflection under load: |dp| up to {fmt(el_p['value'])} mm (pose "
-         f"{el_p['pose']}), |dr| up to {fmt(el_r['value'])} rad (pose {el_r['pose']})")
+    if "dpos_el_mm" in rec["columns"]:
+        tm = rec["trajectory_max"]
+        el_p, el_r = tm["dpos_el_mm"]["max"], tm["drot_el_rad"]["max"]
+        emit(f"elastic deflection under load: |dp| up to {fmt(el_p['value'])} mm (pose "
+             f"{el_p['pose']}), |dr| up to {fmt(el_r['value'])} rad (pose "
+             f"{el_r['pose']})")
     st = rec._v.get("stiffness")
     if isinstance(st, dict) and st.get("least"):
         least = st["least"]
@@ -412,6 +414,8 @@ def elastic_summary(rec: _Rec, emit) -> None:
             f"k{a} {fmt(least[f'k{a}_N_per_mm']['value'])} N/mm (pose "
             f"{least[f'k{a}_N_per_mm']['pose']})" for a in "xyz"))
     ld = rec._v.get("loads")
+    if isinstance(ld, dict) and ld.get("warning"):
+        emit(f"[yellow]warning:[/] inertial loads: {escape(str(ld['warning']))}")
     if isinstance(ld, dict) and ld.get("efforts_max"):
         t = Grid(title="largest effort per drive (what it applies)")
         for h, j in (("actuator", "left"), ("effort", "right"), ("unit", "left"),
@@ -427,9 +431,14 @@ def elastic_summary(rec: _Rec, emit) -> None:
             kind = "beam" if "beams" in str(r["source"]) else "drive"
             return f"{kind} {escape(str(r['parameter']))}"
 
+        elements = [r for r in work if str(r["source"]).startswith("compliance.")]
+        shown = [r for r in elements if r["share"] >= 0.005][:8]
+        rest = sum(r["share"] for r in elements) - sum(r["share"] for r in shown)
         emit("where the deflection comes from (share of the compliance work along the "
              "trajectory): " + ", ".join(f"{what(r)} {100 * r['share']:.0f}%"
-                                         for r in work[:6]))
+                                         for r in shown)
+             + (f", the other {len(elements) - len(shown)} {100 * rest:.0f}%"
+                if len(elements) > len(shown) else ""))
 
 
 def contributors(contrib: dict | None, top: int = 5, emit=None) -> None:

@@ -5,8 +5,9 @@
 # joints 120 deg apart on both, swing links ls = 50 mm; every link steel, E = 207 GPa,
 # G = 80 GPa, I = 4.0e4 mm^4, J = 2.0e4 mm^4.  It gives neither the cross-section area A,
 # nor the platform height, nor the extendible links' length: our choices are A = 700 mm^2
-# (a 30 mm round bar has I = 4.0e4 mm^4 and A = 707 mm^2), and a platform 120 mm above
-# the base at home (extendible links 130 mm), as in configs/rupu.yaml.  As in the paper's
+# (a 30 mm round bar has I = 4.0e4 mm^4 and A = 707 mm^2), and a platform 300 mm above
+# the base at home (extendible links 304 mm), the height at which our X stiffness comes
+# near the paper's (docs/seed002.md: it depends on the height almost alone).  As in the paper's
 # FE model the drives (the swing R joints and the extendible P joints) are rigid and the
 # passive U joints free: the links alone deflect, each a cantilever from its proximal
 # joint (seed 002 eq. 16).  docs/seed002.md sets the X, Y, Z stiffness at the initial

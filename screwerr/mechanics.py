@@ -74,25 +74,36 @@ def prepare_mechanics(cfg, plan_parts: dict) -> Mechanics | None:
         return None
     chain, prop, traj = plan_parts["chain"], plan_parts["prop"], plan_parts["trajectory"]
     where = str(cfg.source_path)
+
+    def bad(message: str, path: str) -> ConfigError:
+        from screwerr.config.loader import line_of
+
+        return ConfigError(message, file=where, path=path, line=line_of(cfg, path))
+
     out = Mechanics()
     if comp is not None:
         try:
             if chain is not None:
                 elems = _labelled(el.serial_elements(chain, comp.joint_stiffness,
                                                      _beams(comp)), comp.joint_labels)
-                out.compliance = cp.serial_compliance(chain, prop.q, elems)
+                out.compliance = None if not len(elems) else cp.serial_compliance(
+                    chain, prop.q, elems)
             else:
                 elems = _labelled(el.parallel_elements(prop.mech, comp.actuator_stiffness,
                                                        _beams(comp)), comp.actuator_labels)
-                out.compliance = cp.parallel_compliance(prop.mech, prop.q_nom, prop.X,
-                                                        prop.mech.tool, elems)
+                out.compliance = None if not len(elems) else cp.parallel_compliance(
+                    prop.mech, prop.q_nom, prop.X, prop.mech.tool, elems)
         except PoseError as exc:
-            raise ConfigError(f"{exc}; with compliance: the mechanism is not stiff "
-                              f"against every wrench there", file=where,
-                              path="compliance") from None
+            raise bad(f"{exc}; with compliance: the mechanism is not stiff against "
+                      f"every wrench there", "compliance") from None
         except (KeyError, ValueError) as exc:
             msg = exc.args[0] if isinstance(exc, KeyError) and exc.args else str(exc)
-            raise ConfigError(str(msg), file=where, path="compliance") from None
+            raise bad(str(msg), "compliance") from None
+        if out.compliance is None:
+            what = "joints" if chain is not None else "actuators"
+            raise bad(f"names no elastic element: expected {what}: with a stiffness or "
+                      f"beams: with a material and a section (without one the mechanism "
+                      f"is rigid; leave compliance: out)", "compliance")
     if loads is not None:
         t = traj.t_s
         pay = loads.payload
@@ -103,7 +114,7 @@ def prepare_mechanics(cfg, plan_parts: dict) -> Mechanics | None:
                 pay.inertia_matrix() if pay else None, np.asarray(loads.gravity, float),
                 loads.inertial, _external(loads.wrench))
         except ValueError as exc:
-            raise ConfigError(str(exc), file=where, path="loads.inertial") from None
+            raise bad(str(exc), "loads.inertial" if loads.inertial else "loads") from None
         w_nom = w_fixed + mass * w_per_kg
         out.wrench = w_nom
         links = _links(loads)
@@ -117,11 +128,14 @@ def prepare_mechanics(cfg, plan_parts: dict) -> Mechanics | None:
                                               inertial=loads.inertial)
             out.effort_columns = effort_columns(prop.mech.actuators,
                                                 prop.mech.actuator_types)
+        corner = _corner_note(cfg.trajectory) if loads.inertial else None
         out.loads_record = {"payload_mass_kg": mass,
                             "random_payload": bool(pay is not None and
                                                    pay.mass_dist is not None),
                             "inertial": bool(loads.inertial),
                             "gravity_m_s2": [float(g) / 1000.0 for g in loads.gravity]}
+        if corner:
+            out.loads_record["warning"] = corner
         if out.compliance is not None:
             C = out.compliance.C
             params = plan_parts["params"]
@@ -136,6 +150,21 @@ def prepare_mechanics(cfg, plan_parts: dict) -> Mechanics | None:
                                   if random else None, mp, mass, region)
             out.work = element_work(out.compliance, w_nom)
     return out
+
+
+def _corner_note(traj) -> str | None:
+    """A warning where inertial loads meet a trajectory whose velocity jumps: waypoints
+    interpolated at constant rates (``profile: linear``) with a corner between them."""
+    pts = getattr(traj, "points", None)
+    if getattr(traj, "profile", "rest-to-rest") != "linear" or not getattr(traj, "steps",
+                                                                           None):
+        return None
+    if pts is None or len(pts) < 3:
+        return None
+    return ("the trajectory moves at constant rates between its waypoints "
+            "(trajectory.profile: linear), so its velocity jumps at each inner waypoint "
+            "and the d'Alembert loads there are those of a corner taken in one time step; "
+            "set trajectory.profile: rest-to-rest for smooth accelerations")
 
 
 def element_work(comp, w: np.ndarray) -> list:

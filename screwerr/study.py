@@ -265,7 +265,10 @@ def _prepare_parallel(cfg):
     try:
         prop = ParallelPropagator(mech, sources, X)
     except PoseError as exc:
-        raise ConfigError(str(exc), file=str(cfg.source_path), path="trajectory") from None
+        from screwerr.config.loader import line_of
+
+        raise ConfigError(str(exc), file=str(cfg.source_path), path="trajectory",
+                          line=line_of(cfg, "trajectory")) from None
     return sources, traj, prop
 
 

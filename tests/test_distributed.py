@@ -64,6 +64,7 @@ def cluster():
     (PUMA, ["--set", "sampling.samples=auto", "--set", "sampling.max_samples=60000",
             "--set", "sampling.precision={dpos_mm: 0.004}"]),
     (ROOT / "configs" / "fits-study.yaml", ["--samples", 5000]),        # spec: capability
+    (ROOT / "configs" / "puma560-payload.yaml", ["--samples", 3000]),   # under load
     (ROOT / "configs" / "puma560-payload.yaml",                         # random payload
      ["--samples", 6000, "--set", "loads.payload.mass=5 ± 0.5 kg"]),
 ])

@@ -326,3 +326,65 @@ def test_bad_loads_and_compliance_exit_2_and_write_nothing(tmp_path, old, new, p
     assert str(cfg.name) in r.output and path in r.output and "line" in r.output, r.output
     assert not out.exists()
     assert not any(p.name.startswith(".out") for p in tmp_path.iterdir())
+
+
+def test_compliance_without_an_element_is_refused(tmp_path):
+    cfg = tmp_path / "c.yaml"
+    cfg.write_text(ARM + "compliance: {}\n")
+    r = runner.invoke(app, ["run", str(cfg), "--out", str(tmp_path / "o")],
+                      catch_exceptions=False)
+    assert r.exit_code == 2 and "compliance" in r.output and "line" in r.output, r.output
+    assert "no elastic element" in r.output
+    assert not (tmp_path / "o").exists()
+
+
+def test_a_rigid_direction_is_null_in_run_json_and_says_so(tmp_path):
+    """The gearshift with drive stiffness: a force along the knob goes through the centre
+    (infinite stiffness): stiffness.parquet holds inf, run.json null with rigid: true."""
+    text = """
+name: g
+mechanism: {kind: spherical2, knob: 150}
+trajectory:
+  kind: cartesian-path
+  points: [[0, 0, 150], [-38.8, 0, 144.9]]
+  steps: 3
+compliance: {actuators: {all: "2e5 N*mm/rad"}}
+sampling: {samples: 50}
+"""
+    out = run(tmp_path, "g", text)
+    S = read(out, "stiffness.parquet")
+    assert np.isinf(S["kz_N_per_mm"].iloc[0])
+    np.testing.assert_allclose(S["kx_N_per_mm"].iloc[0], 2e5 / 150 ** 2, rtol=1e-9)
+    rec = json.loads((out / "run.json").read_text())
+    kz = rec["stiffness"]["greatest"]["kz_N_per_mm"]
+    assert kz["value"] is None and kz["rigid"] is True
+
+
+def test_rest_to_rest_profile_and_the_corner_warning(tmp_path):
+    """Waypoints at constant rates have velocity jumps: with inertial loads the run warns;
+    profile rest-to-rest starts and ends every segment at rest (same waypoints, smooth
+    accelerations) and does not."""
+    from screwerr.trajectory.joint import interpolate
+
+    pts = np.array([[0.0, 0.0], [1.0, 2.0], [3.0, 1.0]])
+    q = interpolate(pts, 20, "rest-to-rest")
+    np.testing.assert_array_equal(q[::20], pts)
+    v = np.diff(q, axis=0)
+    # at rest at every waypoint: the first and last steps of a segment are tiny
+    assert np.abs(v[[0, 19, 20, 39]]).max() < 2e-2 * np.abs(v).max()    # cubic start
+    text = ARM.replace("  steps: 6\n", "  steps: 12\n").replace(
+        "points: [[0, 10, -20, 30], [40, 30, -60, 10]]",
+        "points: [[0, 10, -20, 30], [40, 30, -60, 10], [10, 50, -30, 0]]") + \
+        LOADS % "5" + "  inertial: true\n"
+    lin = run(tmp_path, "lin", text)
+    smooth = run(tmp_path, "smooth", text.replace("  dt: 0.1\n",
+                                                  "  dt: 0.1\n  profile: rest-to-rest\n"))
+    rl, rs = (json.loads((d / "run.json").read_text())["loads"] for d in (lin, smooth))
+    assert "rest-to-rest" in rl["warning"] and "warning" not in rs
+    # the d'Alembert force at the inner waypoint: a spike with constant rates (a corner in
+    # one time step), with rest-to-rest the smooth motion's (the segments' peak is inside)
+    L, S = read(lin, "loads.parquet"), read(smooth, "loads.parquet")
+    dev_l, dev_s = (np.linalg.norm(T[["fx_N", "fy_N", "fz_N"]].to_numpy()
+                                   - [10, 0, -20 - 5 * 9.81], axis=1) for T in (L, S))
+    assert dev_l[12] > 10 * np.median(dev_l)
+    assert dev_s[12] < 0.5 * dev_s.max() and dev_s[12] < 0.1 * dev_l[12]

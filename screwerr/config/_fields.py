@@ -386,3 +386,23 @@ class Placement(Model):
         """The placement as a transform, (4, 4)."""
         from screwerr.model.mechanisms.serial import _placement
         return _placement(self)
+
+
+def names_spec(v: Any, noun: str, example: str = "") -> Any:
+    """``all``, one name, or a list of distinct names (of joints, links ...): ``"all"``
+    or the list; raises :class:`Problem` naming the bad entry."""
+    if v == "all":
+        return "all"
+    what = f"'all' or a list of {noun} names" + (f" like {example}" if example else "")
+    if isinstance(v, str) and v:
+        return [v]          # one named on its own
+    if not isinstance(v, list) or not v:
+        raise Problem(f"expected {what}, got {describe(v)}")
+    seen = set()
+    for k, name in enumerate(v):
+        if not isinstance(name, str) or not name:
+            raise Problem(f"expected a {noun} name, got {describe(name)}", k)
+        if name in seen:
+            raise Problem(f"{noun} '{name}' is listed twice", k)
+        seen.add(name)
+    return list(v)

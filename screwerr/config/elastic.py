@@ -51,7 +51,7 @@ import numpy as np
 from pydantic import Field, PlainSerializer, PlainValidator, PrivateAttr, model_validator
 
 from screwerr.config._fields import (Model, NumOrStr, Problem, Vec3Length, _plain, context,
-                                     fail, quantity, raise_problem, unknown, vector)
+                                     fail, names_spec, quantity, raise_problem, unknown, vector)
 from screwerr.maths import sections as sec
 from screwerr.maths.units import describe, kind_of_unit
 from screwerr.sampling.distributions import Dist
@@ -558,21 +558,7 @@ def _stiffness(raw: Any, jtype: str, what: str, name: str) -> float:
 
 
 def _links_spec(v: Any) -> Any:
-    if v == "all":
-        return "all"
-    what = "'all' or a list of link names"
-    if isinstance(v, str) and v:
-        return [v]
-    if not isinstance(v, list) or not v:
-        raise Problem(f"expected {what}, got {describe(v)}")
-    seen = set()
-    for k, name in enumerate(v):
-        if not isinstance(name, str) or not name:
-            raise Problem(f"expected a link name, got {describe(name)}", k)
-        if name in seen:
-            raise Problem(f"link '{name}' is listed twice", k)
-        seen.add(name)
-    return list(v)
+    return names_spec(v, "link")
 
 
 LinksSpec = Annotated[Union[Literal["all"], list[str]], PlainValidator(

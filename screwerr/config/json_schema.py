@@ -338,6 +338,9 @@ DOCS: dict[str, dict[str, str]] = {
         "steps": "interpolate: steps poses per segment ((waypoints - 1) x steps + 1 poses "
                  "in all); default the waypoints alone",
         "dt": f"the time between poses (> 0, default 1 s); {TIME}",
+        "profile": "linear (constant joint rates along a segment, the default) or "
+                   "rest-to-rest (each segment from rest to rest: smooth accelerations "
+                   "for inertial loads)",
     },
     "JointLinear": {
         "": "Constant joint velocities from a start, sampled at a rate.",
@@ -391,6 +394,9 @@ DOCS: dict[str, dict[str, str]] = {
                     "[x, y, z]}} or {circle: {via: [x, y, z]}}",
         "circle": "instead of points: a full circle",
         "dt": f"the time between poses (> 0, default 1 s); {TIME}",
+        "profile": "linear (constant rates along a segment, the default) or rest-to-rest "
+                   "(each segment from rest to rest: smooth accelerations for inertial "
+                   "loads)",
     },
     "ArcSegment": {
         "": "An arc segment: {circle: {centre: [x, y, z]}} or {circle: {via: [x, y, z]}}.",

@@ -64,7 +64,10 @@ def validate_config(data: Mapping[str, Any], *, source_path: str | Path | None =
     context = {"source_path": Path(source_path) if source_path is not None else None,
                "base_dir": Path(base_dir) if base_dir is not None else None}
     try:
-        return Config.model_validate(data, context=context)
+        cfg = Config.model_validate(data, context=context)
+        cfg._lines = {k: v for k, v in (lines or {}).items()
+                      if k not in (overridden or {})}
+        return cfg
     except ValidationError as exc:
         raise _translate(exc, data, file, lines or {}, overridden or {}) from None
     except ConfigError as exc:
@@ -722,4 +725,17 @@ def _int(text: Any) -> int | None:
         return text
     if isinstance(text, str) and re.fullmatch(r"\d+", text):
         return int(text)
+    return None
+
+
+def line_of(cfg, path: str) -> int | None:
+    """The YAML line of a dotted key path of a loaded config (``compliance.beams.0``),
+    or of its nearest enclosing key that has one; None when not known (a config built
+    from a mapping, a key set by ``--set``)."""
+    lines = getattr(cfg, "_lines", None) or {}
+    keys = tuple(int(k) if k.isdigit() else k for k in path.split("."))
+    while keys:
+        if keys in lines:
+            return lines[keys]
+        keys = keys[:-1]
     return None

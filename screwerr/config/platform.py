@@ -223,7 +223,9 @@ class CartesianPath(Model):
     """Platform waypoints ``points`` (mm) with ``orientations`` (rpy, rad; default 0); with
     ``steps``, ``steps`` poses per segment (``(W - 1) * steps + 1``), each segment a
     ``line`` or an arc (``segments``); or a full ``circle`` instead of ``points`` (then
-    ``orientations`` may hold one orientation for all poses).  ``dt`` s between poses."""
+    ``orientations`` may hold one orientation for all poses).  ``dt`` s between poses.
+    ``profile``: ``linear`` (constant rates along a segment) or ``rest-to-rest`` (each
+    segment from rest to rest, ``s = 10 t^3 - 15 t^4 + 6 t^5`` of its parameter)."""
 
     kind: Literal["cartesian-path"]
     points: Optional[Rows3Length] = None
@@ -232,6 +234,7 @@ class CartesianPath(Model):
     segments: Optional[list[Segment]] = None
     circle: Optional[FullCircle] = None
     dt: PositiveTime = 1.0
+    profile: Literal["linear", "rest-to-rest"] = "linear"
 
     @property
     def n_poses(self) -> int:

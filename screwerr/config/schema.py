@@ -36,7 +36,7 @@ from screwerr.maths.units import (ANGLE_UNITS, LENGTH_UNITS, UNIT_SPELLINGS, can
 from screwerr.config._fields import (CONTEXT, Angle, Context, Frequency, Length, NonNegInt, NonNegLength,
                       NumOrStr, PosInt, PositiveTime, Problem, Scheduler, Screw, Text, Vec3,
                       Vec3Length, _plain, band, context, fail, names_short,
-                      quantity, raise_problem, text, unknown, unknown_key_message)
+                      quantity, raise_problem, text, unknown, unknown_key_message, names_spec)
 from screwerr.config._fields import Model as _Model
 from screwerr.config._fields import Placement
 from screwerr.config.limbs import (DeltaMechanism, GenericParallelMechanism, GoughStewartMechanism,
@@ -440,21 +440,7 @@ def _raw_tolerance(v: Any) -> Any:
 
 
 def _joints_spec(v: Any) -> Any:
-    if v == "all":
-        return "all"
-    what = "'all' or a list of joint names like [j1, j2]"
-    if isinstance(v, str) and v:
-        return [v]          # one joint named on its own
-    if not isinstance(v, list) or not v:
-        raise Problem(f"expected {what}, got {describe(v)}")
-    seen = set()
-    for k, name in enumerate(v):
-        if not isinstance(name, str):
-            raise Problem(f"expected a joint name, got {describe(name)}", k)
-        if name in seen:
-            raise Problem(f"joint '{name}' is listed twice", k)
-        seen.add(name)
-    return list(v)
+    return names_spec(v, "joint", "[j1, j2]")
 
 
 JointsSpec = Annotated[Union[Literal["all"], list[str]], PlainValidator(
@@ -977,14 +963,18 @@ def _waypoints(v: Any) -> list[list[float]]:
 
 class JointWaypoints(_Model):
     """Joint-space waypoints (mm / rad per joint).  With ``steps``, each segment is
-    interpolated linearly in ``steps`` poses: ``(len(points) - 1) * steps + 1`` poses in
-    all; without, the poses are the waypoints.  ``dt``: seconds between poses."""
+    interpolated in ``steps`` poses: ``(len(points) - 1) * steps + 1`` poses in all; without,
+    the poses are the waypoints.  ``dt``: seconds between poses.  ``profile``: ``linear``
+    (constant joint rates along a segment, the default) or ``rest-to-rest`` (each segment
+    from rest to rest, ``s = 10 t^3 - 15 t^4 + 6 t^5``: no velocity or acceleration jumps
+    at the waypoints, for inertial loads)."""
 
     kind: Literal["joint-waypoints"]
     points: Annotated[list[list[float]], PlainValidator(
         _plain(_waypoints), json_schema_input_type=list[list[NumOrStr]]), _AS_IS]
     steps: Optional[PosInt] = None
     dt: PositiveTime = 1.0
+    profile: Literal["linear", "rest-to-rest"] = "linear"
 
     @property
     def n_poses(self) -> int:
@@ -1454,6 +1444,7 @@ class Config(_Model):
     _source_path: Optional[Path] = PrivateAttr(default=None)
     _config_hash: str = PrivateAttr(default="")
     _raw: dict = PrivateAttr(default_factory=dict)
+    _lines: dict = PrivateAttr(default_factory=dict)   # key path -> YAML line (loader)
 
     @property
     def source_path(self) -> Path | None:

@@ -129,6 +129,8 @@ def ranking(c: dict, output: str, top: int = 10) -> list[dict]:
     v = c["value"][:, o, :]                                   # (P, G)
     total = v.sum()
     order = np.argsort(-v.sum(axis=0), kind="stable")[:top]
+    if output == "el_work":                                   # the elements only
+        order = [g for g in order if c["groups"][g][0].startswith("compliance.")]
     return [{"source": c["groups"][g][0], "parameter": c["groups"][g][1],
              "share": float(v[:, g].sum() / total) if total > 0 else 0.0,
              "max_share_pose": int(np.argmax(shares(v)[:, g]))} for g in order]
@@ -166,7 +168,8 @@ class Contributions(Product):
                       extra_meta={"model": "first order, independent sources"})
         outs = ("dpos_mm_ms", "drot_rad_ms") + (("el_work",) if "el_work" in c["outputs"]
                                                  else ())
-        rec = {"contributions": {o: ranking(c, o) for o in outs},
+        rec = {"contributions": {o: ranking(c, o, top=None if o == "el_work" else 10)
+                                 for o in outs},
                "contributions_by_source": {o: ranking_by_source(c, o) for o in outs}}
         if plan.cfg.sampling.correlations:
             rec["contributions_note"] = ("shares assume independent parameters; the "

@@ -39,36 +39,24 @@ N_BINS = 65536
 @njit(cache=True, nogil=True)
 def _norm_block(m, a, b, out):  # pragma: no cover
     """Per pose the sum, min and max over the block's masses m (n,) of |a_p + m b_p|
-    for the position (a, b columns 0..2) and rotation (3..5) parts: out (6, P)."""
-    P = a.shape[0]
-    for p in range(P):
-        sp = 0.0
-        sr = 0.0
-        lp = np.inf
-        hp = -np.inf
-        lr = np.inf
-        hr = -np.inf
-        for s in range(m.shape[0]):
-            x = a[p, 0] + m[s] * b[p, 0]
-            y = a[p, 1] + m[s] * b[p, 1]
-            z = a[p, 2] + m[s] * b[p, 2]
-            g = np.sqrt(x * x + y * y + z * z)
-            sp += g
-            lp = min(lp, g)
-            hp = max(hp, g)
-            x = a[p, 3] + m[s] * b[p, 3]
-            y = a[p, 4] + m[s] * b[p, 4]
-            z = a[p, 5] + m[s] * b[p, 5]
-            g = np.sqrt(x * x + y * y + z * z)
-            sr += g
-            lr = min(lr, g)
-            hr = max(hr, g)
-        out[0, p] = sp
-        out[1, p] = lp
-        out[2, p] = hp
-        out[3, p] = sr
-        out[4, p] = lr
-        out[5, p] = hr
+    for the position (a, b columns 0..2: out rows 0..2) and rotation (3..5: rows 3..5)
+    parts: out (6, P)."""
+    for p in range(a.shape[0]):
+        for k in (0, 3):
+            sm = 0.0
+            lo = np.inf
+            hi = -np.inf
+            for s in range(m.shape[0]):
+                x = a[p, k] + m[s] * b[p, k]
+                y = a[p, k + 1] + m[s] * b[p, k + 1]
+                z = a[p, k + 2] + m[s] * b[p, k + 2]
+                g = np.sqrt(x * x + y * y + z * z)
+                sm += g
+                lo = min(lo, g)
+                hi = max(hi, g)
+            out[k, p] = sm
+            out[k + 1, p] = lo
+            out[k + 2, p] = hi
 
 
 class ElasticStats(Product):

@@ -64,7 +64,10 @@ class Stiffness(Product):
         def at(v, pick) -> dict:
             v = np.asarray(v, float)
             i = int(pick(v))
-            return {"value": float(v[i]), "pose": i, "t_s": float(t[i])}
+            out = {"value": float(v[i]), "pose": i, "t_s": float(t[i])}
+            if np.isinf(v[i]):                  # JSON has no inf: null, and say why
+                out["rigid"] = True
+            return out
 
         comp = plan.mechanics.compliance
         rec = {"least": {c: at(data[c], np.argmin) for c in AXES},

@@ -111,24 +111,26 @@ def compose_rows(vals, i0, i1, d0, dk, mass, groups, el_col):  # pragma: no cove
 
 
 @njit(cache=True, nogil=True, inline="always")
+def _put(vals, s, p, c, x, y, z, rx, ry, rz):  # pragma: no cover
+    """Eight error columns from column c: the components and their two norms."""
+    vals[s, p, c] = x
+    vals[s, p, c + 1] = y
+    vals[s, p, c + 2] = z
+    vals[s, p, c + 3] = np.sqrt(x * x + y * y + z * z)
+    vals[s, p, c + 4] = rx
+    vals[s, p, c + 5] = ry
+    vals[s, p, c + 6] = rz
+    vals[s, p, c + 7] = np.sqrt(rx * rx + ry * ry + rz * rz)
+
+
+@njit(cache=True, nogil=True, inline="always")
 def _total(vals, s, p, g, ex, ey, ez, ax, ay, az):  # pragma: no cover
-    x = vals[s, p, g] + ex
-    y = vals[s, p, g + 1] + ey
-    z = vals[s, p, g + 2] + ez
     bx = vals[s, p, g + 4]
     by = vals[s, p, g + 5]
     bz = vals[s, p, g + 6]
-    rx = ax + bx + 0.5 * (ay * bz - az * by)
-    ry = ay + by + 0.5 * (az * bx - ax * bz)
-    rz = az + bz + 0.5 * (ax * by - ay * bx)
-    vals[s, p, g] = x
-    vals[s, p, g + 1] = y
-    vals[s, p, g + 2] = z
-    vals[s, p, g + 3] = np.sqrt(x * x + y * y + z * z)
-    vals[s, p, g + 4] = rx
-    vals[s, p, g + 5] = ry
-    vals[s, p, g + 6] = rz
-    vals[s, p, g + 7] = np.sqrt(rx * rx + ry * ry + rz * rz)
+    _put(vals, s, p, g, vals[s, p, g] + ex, vals[s, p, g + 1] + ey,
+         vals[s, p, g + 2] + ez, ax + bx + 0.5 * (ay * bz - az * by),
+         ay + by + 0.5 * (az * bx - ax * bz), az + bz + 0.5 * (ax * by - ay * bx))
 
 
 @njit(cache=True, nogil=True)
@@ -154,20 +156,9 @@ def _deflection(vals, i0, i1, d0, dk, mass, c):  # pragma: no cover
     for s in range(i0, i1):
         m = mass[s]
         for p in range(vals.shape[1]):
-            ex = d0[p, 0] + m * dk[p, 0]
-            ey = d0[p, 1] + m * dk[p, 1]
-            ez = d0[p, 2] + m * dk[p, 2]
-            ax = d0[p, 3] + m * dk[p, 3]
-            ay = d0[p, 4] + m * dk[p, 4]
-            az = d0[p, 5] + m * dk[p, 5]
-            vals[s, p, c] = ex
-            vals[s, p, c + 1] = ey
-            vals[s, p, c + 2] = ez
-            vals[s, p, c + 3] = np.sqrt(ex * ex + ey * ey + ez * ez)
-            vals[s, p, c + 4] = ax
-            vals[s, p, c + 5] = ay
-            vals[s, p, c + 6] = az
-            vals[s, p, c + 7] = np.sqrt(ax * ax + ay * ay + az * az)
+            _put(vals, s, p, c, d0[p, 0] + m * dk[p, 0], d0[p, 1] + m * dk[p, 1],
+                 d0[p, 2] + m * dk[p, 2], d0[p, 3] + m * dk[p, 3],
+                 d0[p, 4] + m * dk[p, 4], d0[p, 5] + m * dk[p, 5])
 
 
 def linear_operands(el: Elastic, B: np.ndarray) -> np.ndarray:
@@ -191,20 +182,8 @@ def linear_operands(el: Elastic, B: np.ndarray) -> np.ndarray:
 def linear_finish_offset(G, out, d):  # pragma: no cover
     """First-order components G (S, P, 6) plus the deflection d (P, 6) -> out (S, P, 8)
     (:func:`screwerr.propagation.serial_kernels.linear_finish` with the offset)."""
-    S, P = G.shape[0], G.shape[1]
-    for s in range(S):
-        for p in range(P):
-            dx = G[s, p, 0] + d[p, 0]
-            dy = G[s, p, 1] + d[p, 1]
-            dz = G[s, p, 2] + d[p, 2]
-            rx = G[s, p, 3] + d[p, 3]
-            ry = G[s, p, 4] + d[p, 4]
-            rz = G[s, p, 5] + d[p, 5]
-            out[s, p, 0] = dx
-            out[s, p, 1] = dy
-            out[s, p, 2] = dz
-            out[s, p, 3] = np.sqrt(dx * dx + dy * dy + dz * dz)
-            out[s, p, 4] = rx
-            out[s, p, 5] = ry
-            out[s, p, 6] = rz
-            out[s, p, 7] = np.sqrt(rx * rx + ry * ry + rz * rz)
+    for s in range(G.shape[0]):
+        for p in range(G.shape[1]):
+            _put(out, s, p, 0, G[s, p, 0] + d[p, 0], G[s, p, 1] + d[p, 1],
+                 G[s, p, 2] + d[p, 2], G[s, p, 3] + d[p, 3], G[s, p, 4] + d[p, 4],
+                 G[s, p, 5] + d[p, 5])

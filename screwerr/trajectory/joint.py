@@ -4,7 +4,8 @@ Every kind yields ``q`` (P, n) in library units (rad for R joints, mm for P) and
 (P,) in seconds:
 
 - ``joint-waypoints``: the waypoints, optionally ``steps`` poses per segment by linear
-  interpolation (``(W - 1) * steps + 1`` poses), ``dt`` seconds apart;
+  interpolation (``(W - 1) * steps + 1`` poses), at constant rates or from rest to rest
+  (``profile``), ``dt`` seconds apart;
 - ``joint-linear``: ``q(t) = start + velocity * t`` sampled at ``rate`` Hz over
   ``duration`` seconds (seed 000's 60 s trajectory);
 - ``file``: CSV or Parquet, one row per pose, one column per joint (named as the
@@ -34,11 +35,21 @@ class JointTrajectory:
         return self.q.shape[0]
 
 
-def interpolate(points: np.ndarray, steps: int | None) -> np.ndarray:
-    """Linear interpolation with ``steps`` poses per segment: (W, n) -> (P, n)."""
+def rest_to_rest(f: np.ndarray) -> np.ndarray:
+    """The quintic rest-to-rest law ``10 f^3 - 15 f^4 + 6 f^5`` on [0, 1]: zero velocity
+    and acceleration at both ends of a segment."""
+    return f * f * f * (10.0 + f * (-15.0 + 6.0 * f))
+
+
+def interpolate(points: np.ndarray, steps: int | None,
+                profile: str = "linear") -> np.ndarray:
+    """Interpolation with ``steps`` poses per segment: (W, n) -> (P, n); ``profile``
+    ``linear`` (constant rates) or ``rest-to-rest`` (:func:`rest_to_rest`)."""
     if not steps or len(points) < 2:
         return points
     f = np.arange(steps) / steps
+    if profile == "rest-to-rest":
+        f = rest_to_rest(f)
     seg = points[:-1, None, :] + f[None, :, None] * (points[1:] - points[:-1])[:, None, :]
     return np.concatenate([seg.reshape(-1, points.shape[1]), points[-1:]], axis=0)
 
@@ -50,7 +61,7 @@ def from_config(traj, joint_names: list[str], joint_types: list[str], units,
     n = len(joint_names)
     if kind == "joint-waypoints":
         pts = np.asarray(traj.points, dtype=np.float64).reshape(-1, n)
-        q = interpolate(pts, traj.steps)
+        q = interpolate(pts, traj.steps, traj.profile)
         t = np.arange(q.shape[0]) * float(traj.dt)
     elif kind == "joint-linear":
         n_t = int(np.floor(traj.duration * traj.rate + 1e-9)) + 1

@@ -157,17 +157,21 @@ def grid_positions(xs, ys, zs) -> np.ndarray:
     return np.stack([X.ravel(), Y.ravel(), Z.ravel()], axis=-1)
 
 
-def path_poses(points, rotations, steps: int | None, arcs: dict[int, Arc] | None = None
-               ) -> np.ndarray:
+def path_poses(points, rotations, steps: int | None, arcs: dict[int, Arc] | None = None,
+               profile: str = "linear") -> np.ndarray:
     """Poses (P, 4, 4) mm along waypoints ``points`` (W, 3) mm with ``rotations``
     (W, 3, 3): the waypoints alone without ``steps``, else ``steps`` poses per segment,
     ``(W - 1) * steps + 1`` in all, positions linear (or along ``arcs[k]`` for segment
-    ``k``), orientations by slerp ``R_k exp(f log(R_k^T R_k+1))``; waypoints exact."""
+    ``k``), orientations by slerp ``R_k exp(f log(R_k^T R_k+1))``; waypoints exact. The
+    segment parameter ``f`` runs at a constant rate (``profile`` ``linear``) or from rest
+    to rest (``rest-to-rest``: ``10 f^3 - 15 f^4 + 6 f^5``)."""
     p = np.asarray(points, dtype=np.float64)
     R = np.asarray(rotations, dtype=np.float64)
     if not steps or p.shape[0] < 2:
         return lie.transform(R, p)
     f = np.arange(steps) / steps                                        # (S,)
+    if profile == "rest-to-rest":
+        f = f * f * f * (10.0 + f * (-15.0 + 6.0 * f))
     pos = p[:-1, None, :] + f[None, :, None] * (p[1:] - p[:-1])[:, None, :]   # (W-1, S, 3)
     for k, arc in (arcs or {}).items():
         pos[k] = arc_points(arc, f)
@@ -223,7 +227,7 @@ def _path(traj) -> np.ndarray:
         if seg == "line":
             continue
         arcs[k] = arc_geometry(p[k], p[k + 1], centre=seg.circle.centre, via=seg.circle.via)
-    return path_poses(p, lie.rpy_matrix(rpy), traj.steps, arcs)
+    return path_poses(p, lie.rpy_matrix(rpy), traj.steps, arcs, traj.profile)
 
 
 # -- pose files ---------------------------------------------------------------------------------
