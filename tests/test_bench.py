@@ -26,3 +26,14 @@ def test_distributed_benchmark_writes_figures(tmp_path):
     for r in rep["results"]:
         assert r["cluster"]["rate"] > 0 and r["in_process"]["rate"] > 0
         assert r["bytes_per_task"] > 0 and r["tasks"] >= 1
+
+
+@pytest.mark.slow
+def test_loads_benchmark_writes_figures(tmp_path):
+    assert bench.main(["--only", "loads", "--quick", "--repeats", "1", "--out",
+                       str(tmp_path)]) == 0
+    rep = json.loads((tmp_path / "bench-loads.json").read_text())
+    variants = {(r["model"], r["variant"]) for r in rep["results"]}
+    assert {(m, v) for m in ("exact", "linear")
+            for v in ("no loads", "loads + compliance", "random payload")} == variants
+    assert all(r["rate"] > 0 and r["ratio_to_no_loads"] > 0 for r in rep["results"])

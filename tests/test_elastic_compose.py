@@ -49,15 +49,15 @@ def test_kernel_matches_numpy(seed, scale, random, both):
 
 
 def test_composition_is_the_displacement_after_the_geometric_error():
-    """compose() equals the pose exp(r_el) (about the loaded tool point) applied after the
-    geometric error, to third order in the rotations (the BCH remainder)."""
+    """compose() equals the tool point moved by d[:3] after the geometric error and the
+    error rotations composed, dR = dR_geo dR_el, to third order in the rotations (the
+    BCH remainder)."""
     rng = np.random.default_rng(3)
     for scale in (1e-6, 1e-4, 1e-3):
         geo, T, T0 = _geo(rng, 50, 3, scale)
         d = scale * rng.normal(size=(50, 3, 6))
-        # the deflection: the tool point moves by d[:3], the tool turns by exp(d[3:])
-        # about it, after the geometric error
-        R = lie.exp_so3(d[..., 3:]) @ T[..., :3, :3]
+        R0 = np.broadcast_to(T0[..., :3, :3], T[..., :3, :3].shape)
+        R = T[..., :3, :3] @ np.swapaxes(R0, -1, -2) @ lie.exp_so3(d[..., 3:]) @ R0
         p = T[..., :3, 3] + d[..., :3]
         Tt = np.broadcast_to(np.eye(4), T.shape).copy()
         Tt[..., :3, :3], Tt[..., :3, 3] = R, p

@@ -14,6 +14,7 @@ import pytest
 from typer.testing import CliRunner
 
 from screwerr.cli.main import app
+from screwerr.maths import lie
 from screwerr.propagation.elastic import EL_COLUMNS, compose
 
 runner = CliRunner()
@@ -93,8 +94,18 @@ def test_totals_are_the_geometric_error_composed_with_the_deflection(tmp_path, m
     assert list(ct.columns[:3 + 8 * len(models)]) == ["sample", "pose", "t_s"] + sum(
         models, [])
     for cols in models:
-        want = compose(cg[cols].to_numpy(), d[ct["pose"].to_numpy()])
-        np.testing.assert_allclose(ct[cols].to_numpy(), want, rtol=1e-11, atol=1e-14)
+        dd = d[ct["pose"].to_numpy()]
+        want = compose(cg[cols].to_numpy(), dd)
+        if cols is COLS:
+            # the serial exact model composes exactly: log(exp(r_geo) exp(r_el))
+            g = cg[cols].to_numpy()
+            R = lie.exp_so3(g[:, 4:7]) @ lie.exp_so3(dd[:, 3:])
+            want[:, 4:7] = lie.log_so3(R)
+            want[:, 7] = np.linalg.norm(want[:, 4:7], axis=1)
+            assert np.abs(want[:, 4:7] - compose(g, dd)[:, 4:7]).max() < 1e-9   # BCH: close
+            np.testing.assert_allclose(ct[cols].to_numpy(), want, rtol=1e-9, atol=1e-13)
+        else:
+            np.testing.assert_allclose(ct[cols].to_numpy(), want, rtol=1e-11, atol=1e-14)
     if model != "exact":
         return
     for c in EL_COLUMNS:
@@ -388,3 +399,26 @@ def test_rest_to_rest_profile_and_the_corner_warning(tmp_path):
                                    - [10, 0, -20 - 5 * 9.81], axis=1) for T in (L, S))
     assert dev_l[12] > 10 * np.median(dev_l)
     assert dev_s[12] < 0.5 * dev_s.max() and dev_s[12] < 0.1 * dev_l[12]
+
+
+@pytest.mark.parametrize("model", ["exact", "both"])
+def test_totals_in_the_compiled_scan_path(tmp_path, model):
+    """Above 200000 sample-poses the statistics are histograms and the serial exact model
+    runs fused with their scan: the same totals there (against the shifted reference)."""
+    text = ARM.replace("sampling: {samples: 3000, seed: 5}",
+                       "sampling: {samples: 20000, seed: 5}").replace(
+        "output: {cloud: {samples: all}}", "output: {cloud: {samples: 300}}")
+    geo = run(tmp_path, "geo", text, "--model", model)
+    tot = run(tmp_path, "tot", text + LOADS % "5" + COMPLIANCE, "--model", model)
+    d = deflection_from_files(tot)
+    cg, ct = read(geo, "cloud.parquet"), read(tot, "cloud.parquet")
+    g = cg[COLS].to_numpy()
+    dd = d[ct["pose"].to_numpy()]
+    want = compose(g, dd)
+    want[:, 4:7] = lie.log_so3(lie.exp_so3(g[:, 4:7]) @ lie.exp_so3(dd[:, 3:]))
+    want[:, 7] = np.linalg.norm(want[:, 4:7], axis=1)
+    np.testing.assert_allclose(ct[COLS].to_numpy(), want, rtol=1e-9, atol=1e-13)
+    s = read(tot, "summary.parquet")
+    np.testing.assert_allclose(s["dz_mm_mean"].to_numpy(),
+                               read(geo, "summary.parquet")["dz_mm_mean"] + d[:, 2],
+                               rtol=1e-9, atol=1e-12)

@@ -55,19 +55,58 @@ def compute_block(plan, b: int, start: int, stop: int, out: np.ndarray | None = 
         _scanned_block(prop.linear, _linear_rows_scanned, prop.linear_work, delta, vals,
                        scan, el)
     elif plan.model == "exact" and not plan.parallel and prop.m and scan is not None:
-        _scanned_block(prop.exact, _exact_rows_scanned, prop.exact_work, delta, vals, scan,
-                       el)
-    else:
-        if plan.model == "both":
-            prop.exact(delta, vals[:, :, :8])
-            prop.linear(delta, vals[:, :, 8:16])
+        if el[0].shape[0] and not el[1].shape[0]:
+            # a deterministic deflection: the exact chain against the shifted reference
+            def work(d):
+                return _exact_shifted_work(plan, d)
+
+            _scanned_block(lambda d, v: kernels.exact_rows(d, *work(d), v, _CHUNK),
+                           _exact_rows_scanned, work, delta, vals, scan, _NO_ELASTIC)
         else:
+            _scanned_block(prop.exact, _exact_rows_scanned, prop.exact_work, delta, vals,
+                           scan, el)
+    else:
+        shifted = (el[0].shape[0] and not el[1].shape[0] and not plan.parallel and prop.m
+                   and plan.model != "linear")
+        if shifted:                    # the serial exact columns composed exactly
+            kernels.exact_rows(delta, *_exact_shifted_work(plan, delta),
+                               _contiguous(prop, vals, 0), _CHUNK)
+            _uncontiguous(prop, vals, 0)
+            el = el[:3] + (np.array([8], np.int64),) + el[4:] if plan.model == "both" \
+                else _NO_ELASTIC
+        if plan.model == "both":
+            if not shifted:
+                prop.exact(delta, vals[:, :, :8])
+            prop.linear(delta, vals[:, :, 8:16])
+        elif not shifted:
             (prop.exact if plan.model == "exact" else prop.linear)(delta, vals[:, :, :8])
         if el[0].shape[0]:
             compose_rows(vals, 0, n, *el)
         if scan is not None:
             scan.rows(0, n)
     return x, vals
+
+
+def _exact_shifted_work(plan, delta: np.ndarray) -> tuple:
+    """:meth:`SerialPropagator.exact_work` with the reference shifted by the deterministic
+    deflection (:meth:`~screwerr.propagation.elastic.Elastic.exact_reference`)."""
+    prop = plan.propagator
+    work = prop.exact_work(delta)
+    nom, R0, p0 = plan.elastic.exact_reference(prop)
+    return work[:5] + (nom, work[6], R0, p0)
+
+
+def _contiguous(prop, vals: np.ndarray, c: int) -> np.ndarray:
+    """Columns ``c .. c + 8`` of vals as a C-contiguous array for the compiled model:
+    the view itself where it is one, else this thread's work array."""
+    v = vals[:, :, c:c + 8]
+    return v if v.flags.c_contiguous else prop.scratch("shifted_out", v.shape)
+
+
+def _uncontiguous(prop, vals: np.ndarray, c: int) -> None:
+    v = vals[:, :, c:c + 8]
+    if not v.flags.c_contiguous:
+        v[...] = prop.scratch("shifted_out", v.shape)
 
 
 _NO_ELASTIC = (np.zeros((0, 6)), np.zeros((0, 6)), np.zeros(0), np.zeros(0, np.int64), -1)

@@ -4,12 +4,16 @@ Per pose the tool deflects by ``d = C(q) w(q)`` (tool-point form: dx, dy, dz in 
 the rotation vector rx, ry, rz in rad, base axes).  With a random payload mass ``m`` per
 sample, ``w = w_fixed + m w_per_kg`` and so ``d(s, p) = d_fixed(p) + m_s d_per_kg(p)``.
 
-The deflection acts on the loaded (geometrically perturbed) tool: the tool point moves by
-``d_pos`` and the tool turns by ``exp(r_el)`` after the geometric error, so the total
-error is ``dp = dp_geo + dp_el`` and ``r = log(exp(r_el) exp(r_geo))``, here by the
-Baker–Campbell–Hausdorff series to second order, ``r_el + r_geo + r_el x r_geo / 2``:
-the third-order remainder (below ``|r|^3 / 12``, 1e-13 rad for 1e-4 rad errors) is far
-below the linear elastic model's own second-order error.
+The deflection acts on the loaded (geometrically perturbed) tool: its point moves by
+``d_pos`` and the error rotations compose, the geometric then the elastic, so the total
+error is ``dp = dp_geo + dp_el`` and ``dR = dR_geo dR_el``: ``r = log(exp(r_geo)
+exp(r_el))``. The serial exact model with a deterministic load gets it exactly, for free:
+its errors are taken against the shifted reference ``(exp(-r_el) R0, p0 - dp_el)``
+(:meth:`Elastic.exact_reference`). Elsewhere (parallel mechanisms, a random payload, the
+first-order model) the Baker–Campbell–Hausdorff series to second order,
+``r_geo + r_el + r_geo x r_el / 2``: its remainder (below ``|r|^3 / 12``, 1e-13 rad for
+1e-4 rad errors) is far below the linear elastic model's own error (second order: the
+compliance and the loads themselves move with the geometric error).
 """
 
 from __future__ import annotations
@@ -62,6 +66,30 @@ class Elastic:
         return (np.ascontiguousarray(self.d_fixed if self.random else self.d_nominal),
                 np.ascontiguousarray(dk), mass, np.asarray(groups, np.int64), int(el_col))
 
+    def exact_reference(self, prop) -> tuple:
+        """The serial exact model's reference with a deterministic deflection composed:
+        ``(nom, R0', p0')`` with ``R0' = exp(-r_el) R0`` and ``p0' = p0 - dp_el``, the
+        per-pose tables of :func:`~screwerr.propagation.serial_kernels.nominal_tiles`
+        beside them: errors against it are ``dp_geo + dp_el`` and ``log(dR_geo dR_el)``
+        exactly (built once per propagator)."""
+        cache = getattr(self, "_exact", None)
+        if cache is None or cache[0] is not prop:
+            from screwerr.maths import lie
+            from screwerr.propagation import serial_kernels
+
+            d = self.d_nominal
+            R0 = np.ascontiguousarray(lie.exp_so3(-d[:, 3:]) @ prop.R0)
+            p0 = np.ascontiguousarray(prop.p0 - d[:, :3])
+            cache = (prop, serial_kernels.nominal_tiles(*prop._trig, R0, p0), R0, p0)
+            self._exact = cache
+        return cache[1:]
+
+    def __getstate__(self) -> dict:
+        state = dict(self.__dict__)
+        state.pop("_exact", None)          # rebuilt where needed (a worker process)
+        state.pop("_linear", None)
+        return state
+
     def constant_columns(self) -> dict[str, np.ndarray]:
         """The elastic columns of a deterministic load, (P,) each."""
         return deflection_columns(self.d_nominal)
@@ -90,7 +118,7 @@ def compose(geo: np.ndarray, d: np.ndarray) -> np.ndarray:
     and deflections d (..., 6), numpy (the compiled kernel's oracle)."""
     dp = geo[..., 0:3] + d[..., 0:3]
     rg, re = geo[..., 4:7], d[..., 3:6]
-    r = re + rg + 0.5 * np.cross(re, rg)
+    r = re + rg + 0.5 * np.cross(rg, re)
     return np.concatenate([dp, np.linalg.norm(dp, axis=-1, keepdims=True), r,
                            np.linalg.norm(r, axis=-1, keepdims=True)], axis=-1)
 
@@ -129,8 +157,8 @@ def _total(vals, s, p, g, ex, ey, ez, ax, ay, az):  # pragma: no cover
     by = vals[s, p, g + 5]
     bz = vals[s, p, g + 6]
     _put(vals, s, p, g, vals[s, p, g] + ex, vals[s, p, g + 1] + ey,
-         vals[s, p, g + 2] + ez, ax + bx + 0.5 * (ay * bz - az * by),
-         ay + by + 0.5 * (az * bx - ax * bz), az + bz + 0.5 * (ax * by - ay * bx))
+         vals[s, p, g + 2] + ez, ax + bx + 0.5 * (by * az - bz * ay),
+         ay + by + 0.5 * (bz * ax - bx * az), az + bz + 0.5 * (bx * ay - by * ax))
 
 
 @njit(cache=True, nogil=True)
@@ -164,15 +192,15 @@ def _deflection(vals, i0, i1, d0, dk, mass, c):  # pragma: no cover
 def linear_operands(el: Elastic, B: np.ndarray) -> np.ndarray:
     """The first-order model's matrix ``B`` (r, P * 6) with the composition of a
     deterministic deflection folded in: the rotation rows of pose p times
-    ``(I + [r_el]x / 2)^T``, so that ``delta @ B'`` plus the deflection (added in
+    ``(I - [r_el]x / 2)^T``, so that ``delta @ B'`` plus the deflection (added in
     :func:`linear_finish_offset`) is :func:`compose` of the first-order error, which is
-    linear in it: ``r = r_el + (I + [r_el]x / 2) r_geo``, ``dp = dp_geo + dp_el``."""
+    linear in it: ``r = r_el + (I - [r_el]x / 2) r_geo``, ``dp = dp_geo + dp_el``."""
     P = el.d_nominal.shape[0]
     r = el.d_nominal[:, 3:]
     K = np.zeros((P, 3, 3))
     K[:, 0, 1], K[:, 0, 2], K[:, 1, 2] = -r[:, 2], r[:, 1], -r[:, 0]
     K[:, 1, 0], K[:, 2, 0], K[:, 2, 1] = r[:, 2], -r[:, 1], r[:, 0]
-    M = np.eye(3)[None] + 0.5 * K                              # (P, 3, 3)
+    M = np.eye(3)[None] - 0.5 * K                              # (P, 3, 3)
     Bp = B.reshape(B.shape[0], P, 6).copy()
     Bp[:, :, 3:] = np.einsum("rpj,pij->rpi", B.reshape(B.shape[0], P, 6)[:, :, 3:], M)
     return np.ascontiguousarray(Bp.reshape(B.shape))
