@@ -12,7 +12,7 @@ import numpy as np
 import pandas as pd
 import pytest
 import yaml
-from hypothesis import given, settings, strategies as st
+from hypothesis import example, given, settings, strategies as st
 from scipy import stats as sps
 from typer.testing import CliRunner
 
@@ -157,8 +157,11 @@ def _check_zero_errors(prop, tol=1e-12):
     assert conv.all() and np.abs(e).max() < tol
     # the generic Newton (the oracle) is as good as its documented tolerance
     g, c = prop.exact_generic(np.zeros((2, prop.m)))
-    # the full-chain products round near 1e-15 rad, times 1000 mm lever arms
-    assert c.all() and np.abs(g).max() < 1e-10
+    # the full-chain products round near 1e-15 rad, times 1000 mm lever arms, and the
+    # numpy Newton's pseudo-inverse steps stop at 1e-12 mm: 1e-10 mm was exceeded (1.1e-10,
+    # a Delta with a1 = 47.5, a2 = 10 mm, found by hypothesis in a fresh clone): 1e-9 mm,
+    # 1e-12 of the lever arms
+    assert c.all() and np.abs(g).max() < 1e-9
     np.testing.assert_array_equal(prop.nominal, prop.X @ prop.mech.tool)
 
 
@@ -191,6 +194,7 @@ def test_delta_ik_closed_form_numeric_and_hand_agree():
 @given(R=st.floats(150, 250), r=st.floats(30, 80), La=st.floats(300, 450),
        a1=st.floats(10, 50), a2=st.floats(10, 50), x=st.floats(-200, 200),
        y=st.floats(-200, 200), dz=st.floats(-80, 80))
+@example(R=150.0, r=60.0, La=300.0, a1=47.5, a2=10.0, x=0.0, y=0.0, dz=0.0)
 def test_delta_hand_ik_random_geometry(R, r, La, a1, a2, x, y, dz):
     Lb = 950.0
     if a1 != a2:
