@@ -148,8 +148,41 @@ def prepare_mechanics(cfg, plan_parts: dict) -> Mechanics | None:
                 region = tuple(float(v) for v in pay.mass_dist.region())
             out.elastic = Elastic(d_fixed, np.einsum("pij,pj->pi", C, w_per_kg)
                                   if random else None, mp, mass, region)
+            problem = _beyond_small(out.elastic, prop.nominal[:, :3, 3])
+            if problem:
+                raise bad(problem, "compliance")
             out.work = element_work(out.compliance, w_nom)
     return out
+
+
+# the elastic model is linear, for small deflections: a deflection beyond these is refused
+# (a stiffness or a load many orders off, most often a unit slip such as N/m for N/mm)
+SMALL_ROTATION_RAD = 0.05
+SMALL_TRANSLATION = 0.05          # of the tool point's distance from the base origin
+
+
+def _beyond_small(el, p0: np.ndarray) -> str | None:
+    """Why the deflection (at the nominal and extreme payload masses) is not small, or
+    None: rotations above 0.05 rad, displacements above 5 % of the tool's reach, or not
+    finite."""
+    ds = [el.d_nominal]
+    if el.random:
+        ds += [el.d_fixed + m * el.d_per_kg for m in el.mass_region]
+    reach = max(float(np.linalg.norm(p0, axis=1).max()), 1.0)
+    for d in ds:
+        rot = np.linalg.norm(d[:, 3:], axis=1)
+        pos = np.linalg.norm(d[:, :3], axis=1)
+        bad = ~(np.isfinite(rot) & np.isfinite(pos)) | (rot > SMALL_ROTATION_RAD) | \
+            (pos > SMALL_TRANSLATION * reach)
+        if bad.any():
+            k = int(np.argmax(bad))
+            return (f"the elastic deflection at pose {k} is {pos[k]:.4g} mm and "
+                    f"{rot[k]:.4g} rad under its load: beyond the small deflections the "
+                    f"linear elastic model is for (at most {SMALL_ROTATION_RAD} rad and "
+                    f"{100 * SMALL_TRANSLATION:g} % of the tool's reach, {reach:.4g} mm); "
+                    f"check the stiffness and load values and their units (N*m/rad is "
+                    f"1000 N*mm/rad, N/m is 0.001 N/mm)")
+    return None
 
 
 def _corner_note(traj) -> str | None:

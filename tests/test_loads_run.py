@@ -422,3 +422,16 @@ def test_totals_in_the_compiled_scan_path(tmp_path, model):
     np.testing.assert_allclose(s["dz_mm_mean"].to_numpy(),
                                read(geo, "summary.parquet")["dz_mm_mean"] + d[:, 2],
                                rtol=1e-9, atol=1e-12)
+
+
+def test_a_deflection_beyond_small_deflections_is_refused(tmp_path):
+    """A stiffness many orders off (here N*m/rad written for N*mm/rad: 1000 times too
+    soft) bends the arm beyond what a linear elastic model is for: exit 2, named."""
+    cfg = tmp_path / "soft.yaml"
+    cfg.write_text(ARM + LOADS % "5" + COMPLIANCE.replace('j4: "1e4 N*m/rad"',
+                                                          'j4: "10 N*m/rad"'))
+    r = runner.invoke(app, ["run", str(cfg), "--out", str(tmp_path / "o")],
+                      catch_exceptions=False)
+    assert r.exit_code == 2, r.output
+    assert "beyond the small deflections" in r.output and "compliance" in r.output
+    assert not (tmp_path / "o").exists()
