@@ -209,6 +209,7 @@ def prepare(cfg, *, samples: int | None = None, seed: int | None = None,
     batch_blocks = max(1, math.ceil(batch / sampling.BLOCK)) if batch else 1
     build_copula(cfg, [p for s in sources for p in s.params])     # bad names: exit 2 now
     address, where = resolve_scheduler(cfg, scheduler)
+    _check_elastic_checks(cfg, mechanics)
     plan = Plan(cfg, chain, sources, traj, prop, n, seed,
                 cfg.sampling.method, model, out_dir, cloud_n, batch_blocks,
                 list(overrides), bool(cfg.output.xlsx if xlsx is None else xlsx), auto,
@@ -218,6 +219,22 @@ def prepare(cfg, *, samples: int | None = None, seed: int | None = None,
 
         check_url(plan)
     return plan
+
+
+def _check_elastic_checks(cfg, mechanics) -> None:
+    """A check on an elastic column needs the deflection: loads and compliance both."""
+    from screwerr.config.loader import line_of
+    from screwerr.errors import ConfigError
+    from screwerr.products.checks import ELASTIC_COLUMNS
+
+    if getattr(mechanics, "elastic", None) is not None:
+        return
+    for k, c in enumerate(cfg.checks):
+        if c.column in ELASTIC_COLUMNS:
+            raise ConfigError(f"check '{c.text}': the elastic column '{c.column}' needs "
+                              f"the deflection under load: loads: and compliance: both",
+                              file=str(cfg.source_path), path=f"checks.{k}",
+                              line=line_of(cfg, f"checks.{k}"))
 
 
 def resolve_scheduler(cfg, flag: str | None) -> tuple[str | None, str]:

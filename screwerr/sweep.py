@@ -32,6 +32,7 @@ from screwerr.study import prepare, run
 
 HEADLINE = [("dpos_mm", "p99"), ("dpos_mm", "max"), ("drot_rad", "p99"),
             ("drot_rad", "max")]
+ELASTIC_HEADLINE = [("dpos_el_mm", "max"), ("drot_el_rad", "max")]
 
 # run options that set a config key: a sweep over that key and the flag contradict
 _FLAG_KEYS = {"samples": ("sampling", "samples"), "seed": ("sampling", "seed"),
@@ -183,6 +184,10 @@ def _sweep_points(base, points, rd, workers, progress, notify, executor, check_t
         for col, st in HEADLINE:
             row[f"{col}_{st}"] = (rec["trajectory_max"][plan.primary(col)][st]["value"]
                                   if rec is not None else float("nan"))
+        if "dpos_el_mm" in plan.report_columns:       # loads and compliance: the elastic
+            for col, st in ELASTIC_HEADLINE:          # part beside the total
+                row[f"{col}_{st}"] = (rec["trajectory_max"][col][st]["value"]
+                                      if rec is not None else float("nan"))
         for j in range(len(check_texts)):
             c = rec["checks"][j] if rec is not None and j < len(rec["checks"]) else {}
             row[f"check{j}_value"] = c.get("value", float("nan"))

@@ -435,3 +435,50 @@ def test_a_deflection_beyond_small_deflections_is_refused(tmp_path):
     assert r.exit_code == 2, r.output
     assert "beyond the small deflections" in r.output and "compliance" in r.output
     assert not (tmp_path / "o").exists()
+
+
+def test_worst_case_under_a_deterministic_load(tmp_path):
+    """The worst case of the total: the first-order extremes shift by the deflection, and
+    the exact model at the extreme point (composed exactly, as the run) is close to the
+    first-order norm."""
+    geo = run(tmp_path, "geo", ARM)
+    tot = run(tmp_path, "tot", ARM + LOADS % "5" + COMPLIANCE)
+    d = deflection_from_files(tot)
+    wg, wt = read(geo, "worstcase.parquet"), read(tot, "worstcase.parquet")
+    for k, c in enumerate(["dx_mm", "dy_mm", "dz_mm", "rx_rad", "ry_rad", "rz_rad"]):
+        for end in ("min", "max"):
+            np.testing.assert_allclose(wt[f"{c}_wc_{end}"], wg[f"{c}_wc_{end}"] + d[:, k],
+                                       rtol=1e-9, atol=1e-14)
+    for c in ("dpos_mm", "drot_rad"):
+        np.testing.assert_allclose(wt[f"{c}_wc_exact"], wt[f"{c}_wc"], rtol=5e-3)
+        assert (wt[f"{c}_wc_upper"] >= wt[f"{c}_wc"]).all()
+
+
+def test_a_sweep_over_the_payload_mass(tmp_path):
+    """sweep.parquet carries the elastic headline beside the total: linear in the mass."""
+    cfg = tmp_path / "sw.yaml"
+    cfg.write_text(ARM + LOADS % "5" + COMPLIANCE
+                   + "sweep:\n  keys:\n    loads.payload.mass: [2, 4, 8]\n")
+    out = tmp_path / "sw"
+    r = runner.invoke(app, ["sweep", str(cfg), "--out", str(out), "--samples", "200"],
+                      catch_exceptions=False)
+    assert r.exit_code == 0, r.output
+    t = pd.read_parquet(out / "sweep.parquet")
+    assert {"dpos_el_mm_max", "drot_el_rad_max"} <= set(t.columns)
+    assert (np.diff(t["dpos_el_mm_max"]) > 0).all() and (t["dpos_mm_max"] > 0).all()
+
+
+def test_checks_on_the_elastic_part(tmp_path):
+    """A check may gate the elastic deflection alone; without loads and compliance such
+    a check is bad input (exit 2, named), not a failed check."""
+    text = ARM + LOADS % "5" + COMPLIANCE + 'checks: ["dpos_el_mm.max < 1e-6"]\n'
+    cfg = tmp_path / "c.yaml"
+    cfg.write_text(text)
+    r = runner.invoke(app, ["run", str(cfg), "--out", str(tmp_path / "o")],
+                      catch_exceptions=False)
+    assert r.exit_code == 1 and "FAIL dpos_el_mm.max" in r.output, r.output
+    cfg.write_text(ARM + 'checks: ["dpos_el_mm.max < 1e-6"]\n')
+    r = runner.invoke(app, ["run", str(cfg), "--out", str(tmp_path / "o2")],
+                      catch_exceptions=False)
+    assert r.exit_code == 2 and "checks.0" in r.output and "loads" in r.output, r.output
+    assert not (tmp_path / "o2").exists()

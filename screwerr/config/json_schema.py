@@ -27,7 +27,7 @@ from typing import Any
 from screwerr.config._fields import SCHEDULER_PATTERN
 from screwerr.maths.iso286 import GRADES, HOLE_LETTERS, SHAFT_LETTERS
 from screwerr.products.checks import COLUMNS as CHECK_COLUMNS
-from screwerr.products.checks import LINEAR_SUFFIX, OPS, STATS
+from screwerr.products.checks import ELASTIC_COLUMNS, LINEAR_SUFFIX, OPS, STATS
 
 __all__ = ["annotate", "FIT_PATTERN", "CHECK_PATTERN", "NUMBER_PATTERN", "DOCS",
            "CONSTRAINTS", "DEFAULTS", "plain_text"]
@@ -46,7 +46,8 @@ FIT_PATTERN = (r"^\s*(?:[\u00d8\u00f8\u2300\u2205]\s*)?(?:\d+(?:\.\d+)?|\.\d+)\s
                rf"(?:{_alternatives(HOLE_LETTERS)})(?:{_GRADE})(?:\s*/\s*|\s+)"
                rf"(?:{_alternatives(SHAFT_LETTERS)})(?:{_GRADE})\s*$")
 #: a check as ``screwerr.products.checks.parse_check`` reads it: ``dpos_mm.p99 < 0.8``
-CHECK_PATTERN = (rf"^\s*(?:{_alternatives(CHECK_COLUMNS)})(?:{re.escape(LINEAR_SUFFIX)})?"
+CHECK_PATTERN = (rf"^\s*(?:(?:{_alternatives(CHECK_COLUMNS)})(?:{re.escape(LINEAR_SUFFIX)})?"
+                 rf"|{_alternatives(ELASTIC_COLUMNS)})"
                  rf"\s*\.\s*(?:{_alternatives(STATS)})\s*(?:{_alternatives(OPS)})\s*"
                  rf"{NUMBER_PATTERN}\s*$")
 SPEC_COLUMNS = ("dx_mm", "dy_mm", "dz_mm", "dpos_mm", "rx_rad", "ry_rad", "rz_rad",

@@ -90,10 +90,7 @@ def compute_block(plan, b: int, start: int, stop: int, out: np.ndarray | None = 
 def _exact_shifted_work(plan, delta: np.ndarray) -> tuple:
     """:meth:`SerialPropagator.exact_work` with the reference shifted by the deterministic
     deflection (:meth:`~screwerr.propagation.elastic.Elastic.exact_reference`)."""
-    prop = plan.propagator
-    work = prop.exact_work(delta)
-    nom, R0, p0 = plan.elastic.exact_reference(prop)
-    return work[:5] + (nom, work[6], R0, p0)
+    return plan.elastic.exact_work(plan.propagator, delta)
 
 
 def _contiguous(prop, vals: np.ndarray, c: int) -> np.ndarray:

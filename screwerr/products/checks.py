@@ -20,6 +20,9 @@ from typing import Any, Iterable, Mapping
 __all__ = ["COLUMNS", "STATS", "OPS", "Check", "parse_check", "evaluate_checks"]
 
 COLUMNS = ("dx_mm", "dy_mm", "dz_mm", "dpos_mm", "rx_rad", "ry_rad", "rz_rad", "drot_rad")
+# the elastic deflection alone, with loads and compliance (no first-order twin)
+ELASTIC_COLUMNS = ("dx_el_mm", "dy_el_mm", "dz_el_mm", "dpos_el_mm", "rx_el_rad",
+                   "ry_el_rad", "rz_el_rad", "drot_el_rad")
 LINEAR_SUFFIX = "_lin"
 STATS = ("mean", "std", "min", "max", "p50", "p95", "p99")
 OPS = {"<": operator.lt, "<=": operator.le, ">": operator.gt, ">=": operator.ge}
@@ -62,12 +65,14 @@ def parse_check(text: str) -> Check:
         raise ValueError(f"cannot read check '{text}': expected {_GRAMMAR}")
     column, stat, op, limit, rest = m.group("column", "stat", "op", "limit", "rest")
     base = column[: -len(LINEAR_SUFFIX)] if column.endswith(LINEAR_SUFFIX) else column
-    if base not in COLUMNS:
-        choices = list(COLUMNS) + [c + LINEAR_SUFFIX for c in COLUMNS]
+    if base not in COLUMNS and column not in ELASTIC_COLUMNS:
+        choices = list(COLUMNS) + [c + LINEAR_SUFFIX for c in COLUMNS] + list(
+            ELASTIC_COLUMNS)
         raise ValueError(f"check '{text}': unknown column '{column}'"
                          f"{_did_you_mean(column, choices)} expected one of "
                          f"{', '.join(COLUMNS)} (or with '{LINEAR_SUFFIX}' for the "
-                         f"first-order model)")
+                         f"first-order model), or with loads and compliance the elastic "
+                         f"part alone, {', '.join(ELASTIC_COLUMNS)}")
     if stat not in STATS:
         raise ValueError(f"check '{text}': unknown statistic '{stat}'{_did_you_mean(stat, STATS)}"
                          f" expected one of {', '.join(STATS)}")

@@ -240,18 +240,30 @@ def extreme_delta(J3: np.ndarray, reg: dict, u: np.ndarray) -> np.ndarray:
     return delta
 
 
-def _exact_at(prop, delta: np.ndarray, col: int, deflection=None) -> np.ndarray:
+def _exact_at(prop, delta: np.ndarray, col: int, deflection=None,
+              elastic=None) -> np.ndarray:
     """Column ``col`` of the exact model at pose p for screw magnitudes delta[p]: (P,);
-    with ``deflection`` (P, 6) the total with that elastic deflection at each pose."""
+    with ``deflection`` (P, 6) the total with that elastic deflection at each pose (a
+    serial chain's deterministic deflection ``elastic`` composed exactly, as in the run:
+    against its shifted reference)."""
+    from screwerr.propagation import serial_kernels
     from screwerr.propagation.elastic import compose
 
     P = delta.shape[0]
     ex = np.empty(P)
+    shifted = (elastic is not None and not elastic.random and prop.m
+               and hasattr(prop, "exact_work"))
     for k0 in range(0, P, 128):
         k1 = min(P, k0 + 128)
-        vals = prop.exact(np.ascontiguousarray(delta[k0:k1]))
+        d = np.ascontiguousarray(delta[k0:k1])
+        if shifted:
+            vals = np.empty((k1 - k0, prop.n_poses, serial_kernels.N_OUT))
+            serial_kernels.exact_rows(d, *elastic.exact_work(prop, d), vals,
+                                      serial_kernels.CHUNK)
+        else:
+            vals = prop.exact(d)
         rows = vals[np.arange(k1 - k0), np.arange(k0, k1), :8]
-        if deflection is not None:
+        if deflection is not None and not shifted:
             rows = compose(rows, deflection[k0:k1])
         ex[k0:k1] = rows[:, col]
     return ex
@@ -309,7 +321,7 @@ def worst_case(prop, sources, rtol: float = 1e-9, elastic=None) -> dict:
         if elastic is not None:
             defl = offset + delta[:, m:m + 1] * elastic.d_per_kg if elastic.random \
                 else offset
-        ex = _exact_at(prop, delta[:, :m], col, defl)
+        ex = _exact_at(prop, delta[:, :m], col, defl, elastic)
         # a region symmetric about the origin has its first-order maximum at u and -u:
         # the exact model at the worse of the two extreme points
         sym = ~np.any(c, axis=1)

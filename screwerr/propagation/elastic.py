@@ -84,6 +84,14 @@ class Elastic:
             self._exact = cache
         return cache[1:]
 
+    def exact_work(self, prop, delta: np.ndarray) -> tuple:
+        """:meth:`SerialPropagator.exact_work` with the shifted reference of
+        :meth:`exact_reference`: the operands of ``serial_kernels.exact_rows`` whose errors
+        are the totals with this (deterministic) deflection."""
+        work = prop.exact_work(delta)
+        nom, R0, p0 = self.exact_reference(prop)
+        return work[:5] + (nom, work[6], R0, p0)
+
     def __getstate__(self) -> dict:
         state = dict(self.__dict__)
         state.pop("_exact", None)          # rebuilt where needed (a worker process)
