@@ -25,7 +25,9 @@ class Mechanics:
     trajectory (or None); wrench: (P, 6) tool-point wrench at the nominal payload mass
     (N, N*mm) (or None); efforts: (P, n_act) with ``effort_columns`` (loads.parquet
     names); elastic: the deflection composed into the errors (both given), or None;
-    work: ``[(entry, element, (P,) share of w . C w)]`` for the contributions."""
+    work: ``[(entry, element, (P,) share of w . C w)]`` for the contributions (of the
+    tool wrench); link_deflection: the part of a serial arm's deflection its links'
+    weight and inertia give, or None."""
 
     compliance: object = None
     wrench: np.ndarray | None = None
@@ -33,6 +35,7 @@ class Mechanics:
     effort_columns: list[str] = field(default_factory=list)
     elastic: object = None
     work: list = field(default_factory=list)
+    link_deflection: np.ndarray | None = None   # (P, 6) of a serial arm's link weights
     loads_record: dict = field(default_factory=dict)
 
 
@@ -141,6 +144,16 @@ def prepare_mechanics(cfg, plan_parts: dict) -> Mechanics | None:
             params = plan_parts["params"]
             random = pay is not None and pay.mass_dist is not None
             d_fixed = np.einsum("pij,pj->pi", C, w_fixed if random else w_nom)
+            if chain is not None and links:
+                # the links' own weight (and inertia) deflects a serial arm too
+                bodies = ld.serial_link_wrenches(chain, prop.q, t, links,
+                                                 np.asarray(loads.gravity, float),
+                                                 loads.inertial)
+                out.link_deflection = cp.serial_body_deflection(chain, prop.q, elems,
+                                                                bodies)
+                d_fixed = d_fixed + out.link_deflection
+                out.loads_record["link_weight_deflection_max_mm"] = float(
+                    np.linalg.norm(out.link_deflection[:, :3], axis=1).max())
             mp = None
             region = (mass, mass)
             if random:

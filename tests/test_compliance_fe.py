@@ -189,14 +189,16 @@ def _zref(x, frame):
     return z if np.linalg.norm(z) > 1e-6 else frame[:3, 0]
 
 
-def fe_serial_arm(table, types, q, tool_xyz, k_joint, sections):
+def fe_serial_arm(table, types, q, tool_xyz, k_joint, sections, cogs=None):
     """FE model of a standard D-H arm at joint values q: (frame, tool node, tool pose).
 
     table: (theta, d, a, alpha, beta) per joint; types R/P; k_joint: per joint its
     stiffness or None (rigid drive); sections: per joint the Section of the link it moves
     (from its joint's point after the joint's motion to the next joint's point, the last
     to the tool point) or None (rigid link).  Body k is carried by joint k; joint k acts
-    about z of the D-H frame before it.
+    about z of the D-H frame before it.  ``cogs`` {k: point (3,) in the post frame of
+    joint k}: a node there, rigidly held by the link at the point of its axis nearest to
+    it (the beam split in two there); their nodes are ``frame.cog_nodes[k]``.
     """
     f = Frame()
     T = np.eye(4)
@@ -226,15 +228,30 @@ def fe_serial_arm(table, types, q, tool_xyz, k_joint, sections):
         distal = frames[k + 1] if k + 1 < n else tool
         p1 = distal[:3, 3]
         L = np.linalg.norm(p1 - posts[k][:3, 3])
+        cog = None if cogs is None or k not in cogs else \
+            (posts[k] @ np.r_[np.asarray(cogs[k], float), 1.0])[:3]
         if L == 0:
             end = start
+            hold = start
         else:
             end = f.node(p1)
+            x = (p1 - posts[k][:3, 3]) / L
+            a = 0.0 if cog is None else float(np.clip((cog - posts[k][:3, 3]) @ x, 0.0, L))
+            hold = start
             if sections[k] is None:
                 f.rigid(start, end)
+            elif 0.0 < a < L:                       # split at the load's point on the axis
+                mid = f.node(posts[k][:3, 3] + a * x)
+                f.beam(start, mid, sections[k], _zref(x, distal), tag=("beam", f"j{k + 1}"))
+                f.beam(mid, end, sections[k], _zref(x, distal), tag=("beam", f"j{k + 1}"))
+                hold = mid
             else:
-                x = (p1 - posts[k][:3, 3]) / L
                 f.beam(start, end, sections[k], _zref(x, distal), tag=("beam", f"j{k + 1}"))
+                hold = end if a >= L else start
+        if cog is not None:
+            c = f.node(cog)
+            f.rigid(hold, c)
+            f.cog_nodes = {**getattr(f, "cog_nodes", {}), k: c}
         parent = end
     if np.linalg.norm(f.xyz[parent] - tool[:3, 3]) > 0:
         t = f.node(tool[:3, 3])
@@ -638,3 +655,55 @@ def test_delta_matches_fe():
     for p in range(X.shape[0]):
         f, node = fe_delta(R, r, La, Lb, a, X[p], tool, s_arm, s_rod, k_act)
         _compare(comp, els, p, f, node, rng)
+
+
+@pytest.mark.parametrize("arm", ["puma", "rpr"])
+def test_serial_link_weights_deflect_the_tool_as_fe(arm):
+    """Link masses on a D-H arm of beams and joint springs: the tool deflection under the
+    links' weights (serial_body_deflection) equals the FE model's, each link's weight a
+    load at its cog node (the beam split there), by reciprocity the tool's rows of the
+    influence of that node."""
+    from types import SimpleNamespace as NS
+
+    from screwerr.model.elastic import serial_elements
+    from screwerr.model.mechanisms.serial import from_dh
+    from screwerr.propagation import loads as ld
+    from screwerr.propagation.compliance import serial_body_deflection
+
+    if arm == "puma":
+        table, types, tool_xyz = PUMA5, ["R"] * 6, [20.0, 10.0, 60.0]
+        k = [2e8, 1.5e8, None, 4e7, 3e7, 2e7]
+        beam_links = ["j1", "j2", "j3", "j4", "j6"]
+    else:
+        table, types, tool_xyz = RPR, ["R", "P", "R"], [30.0, -20.0, 50.0]
+        k = [1e8, 5e4, 3e7]
+        beam_links = ["j1", "j2", "j3"]
+    n = len(types)
+    sec = round_section(40.0, E_STEEL, G_STEEL)
+    joints = [NS(name=f"j{i + 1}", type=ty, theta=row[0], d=row[1], a=row[2], alpha=row[3],
+                 beta=row[4]) for i, (row, ty) in enumerate(zip(table, types))]
+    chain = from_dh(joints, tool=NS(xyz=tool_xyz, rpy=[0.0, 0.0, 0.0]))
+    els = serial_elements(chain, joints={f"j{i + 1}": k[i] for i in range(n) if k[i]},
+                          beams=[(beam_links, _props(sec), "compliance.beams[0]")])
+    rng = np.random.default_rng(5)
+    q = rng.uniform(-1.5, 1.5, (4, n))
+    if arm == "rpr":
+        q[:, 1] = rng.uniform(0.0, 100.0, 4)
+    # every link's mass, its cog somewhere off the axis (post frame of its joint)
+    cogs = {i: rng.uniform(-40.0, 200.0, 3) for i in range(n)}
+    links = {f"j{i + 1}": {"mass": 3.0 + i, "cog": cogs[i]} for i in range(n)}
+    bodies = ld.serial_link_wrenches(chain, q, links=links)
+    d = serial_body_deflection(chain, q, els, bodies)
+    secs = [sec if f"j{i + 1}" in beam_links else None for i in range(n)]
+    for p in range(q.shape[0]):
+        f, node, _tool = fe_serial_arm(table, types, q[p], tool_xyz, k, secs, cogs=cogs)
+        want = np.zeros(6)
+        for (kk, W, pc) in bodies:
+            cn = f.cog_nodes[kk]
+            assert np.allclose(f.xyz[cn], pc[p], atol=1e-9)
+            force = W[p, 3:]
+            moment = W[p, :3] - np.cross(pc[p], force)     # about the cog
+            want += f.influence(cn)[f.dofs(node)] @ np.r_[force, moment]
+        scale = np.abs(want).max()
+        assert scale > 0
+        np.testing.assert_allclose(d[p], want, rtol=0, atol=1e-9 * scale)

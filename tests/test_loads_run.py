@@ -482,3 +482,36 @@ def test_checks_on_the_elastic_part(tmp_path):
                       catch_exceptions=False)
     assert r.exit_code == 2 and "checks.0" in r.output and "loads" in r.output, r.output
     assert not (tmp_path / "o2").exists()
+
+
+def test_link_weights_deflect_a_serial_arm(tmp_path):
+    """Link masses: the deflection is the tool wrench's C w plus the links' own weight's
+    (serial_body_deflection, checked against the FE model in test_compliance_fe.py)."""
+    from screwerr.config import load_config
+    from screwerr.propagation.compliance import serial_body_deflection
+    from screwerr.propagation.loads import serial_link_wrenches
+    from screwerr.study import prepare
+
+    text = (ARM + LOADS % "5" + "  links: {j2: {mass: 8, cog: [-200, 0, 0]}, j3: {mass: 4}}\n"
+            + COMPLIANCE)
+    out = run(tmp_path, "lm", text)
+    s = read(out, "summary.parquet")
+    d_tool = deflection_from_files(out)
+    cfg = tmp_path / "lm.yaml"
+    plan = prepare(load_config(cfg), out=tmp_path / "x")
+    chain, q = plan.chain, plan.propagator.q
+    links = {k: {"mass": v.mass, "cog": v.cog_point, "inertia": v.inertia_matrix()}
+             for k, v in plan.cfg.loads.link_masses.items()}
+    bodies = serial_link_wrenches(chain, q, links=links)
+    from screwerr.model import elastic as el
+    from screwerr.mechanics import _beams
+
+    comp = plan.cfg.compliance
+    elems = el.serial_elements(chain, comp.joint_stiffness, _beams(comp))
+    d_links = serial_body_deflection(chain, q, elems, bodies)
+    assert np.abs(d_links[:, 2]).max() > 0.01 * np.abs(d_tool[:, 2]).max()
+    np.testing.assert_allclose(s["dz_el_mm_mean"], d_tool[:, 2] + d_links[:, 2],
+                               rtol=1e-9, atol=1e-13)
+    rec = json.loads((out / "run.json").read_text())
+    assert rec["loads"]["link_weight_deflection_max_mm"] == pytest.approx(
+        float(np.linalg.norm(d_links[:, :3], axis=1).max()))

@@ -150,6 +150,68 @@ def serial_compliance(chain, q: np.ndarray, elements) -> Compliance:
                      q.shape[0])
 
 
+def _screws_at(R: np.ndarray, p: np.ndarray) -> np.ndarray:
+    """Spatial deformation screws (P, 6, 6) of a beam frame with axes R (P, 3, 3) at the
+    point p (P, 3): translations (0, R e_i), rotations (R e_i, p x R e_i)."""
+    S = np.zeros((R.shape[0], 6, 6))
+    S[:, 3:, :3] = R
+    S[:, :3, 3:] = R
+    S[:, 3:, 3:] = np.cross(p[:, :, None], R, axis=1)
+    return S
+
+
+def serial_body_deflection(chain, q: np.ndarray, elements, bodies) -> np.ndarray:
+    """Tool deflection (P, 6) (tool-point form) of a serial chain under wrenches on its
+    links: ``bodies`` ``[(k, W (P, 6), pc (P, 3))]``, the wrench on the link joint k moves
+    (spatial: moment about the base origin, force; N*mm, N) applied at pc (mm, base).
+
+    A link's load passes through every element between it and the base: the springs of
+    joints 0..k and the beams of links 0..k-1 whole; its own link's beam from its proximal
+    end to the load's point along it (a cantilever loaded there: the sub-beam to that
+    point deflects, the rest follows rigidly). Linear: the sum over the bodies."""
+    q = np.atleast_2d(np.asarray(q, float))
+    P = q.shape[0]
+    M = _tool_map(chain.forward(q)[:, :3, 3])
+    d = np.zeros((P, 6))
+    for el in elements:
+        if isinstance(el, JointElement):
+            j = _joint_of_slot(chain, el.targets[0][1])
+            loads = [W for k, W, _ in bodies if k >= j]
+            if not loads:
+                continue
+            scr, c = _element_limb_screws(el, [chain], [q])
+            S = scr[0]                                             # (P, 6, 1)
+            g = np.einsum("pdi,pd->pi", S, sum(loads))
+            d += np.einsum("pij,pjk,pk->pi", M @ S, c, g)
+        elif isinstance(el, BeamElement):
+            j = chain.joint_index(el.name)
+            site = el.sites[0]
+            T = chain.slot_transforms(q, [site.proximal, site.distal])
+            R, L = beam_frames(T[:, 0, :3, 3], T[:, 1])
+            p0 = T[:, 0, :3, 3]
+            whole = [W for k, W, _ in bodies if k > j]
+            if whole:
+                S = _screws_at(R, T[:, 1, :3, 3])
+                g = np.einsum("pdi,pd->pi", S, sum(whole))
+                d += np.einsum("pij,pjk,pk->pi", M @ S, el.compliance(L), g)
+            for k, W, pc in bodies:
+                if k != j:
+                    continue
+                a = np.clip(np.einsum("pi,pi->p", pc - p0, R[:, :, 0]), 0.0, L)
+                S = _screws_at(R, p0 + a[:, None] * R[:, :, 0])
+                g = np.einsum("pdi,pd->pi", S, W)
+                d += np.einsum("pij,pjk,pk->pi", M @ S, el.compliance(a), g)
+    return d
+
+
+def _joint_of_slot(chain, slot) -> int:
+    """The joint whose ``post`` slot ``slot`` is."""
+    for k, sl in enumerate(chain.slots):
+        if sl["post"] == slot:
+            return k
+    raise ValueError(f"slot {slot} is no joint's post slot")
+
+
 # -- parallel --------------------------------------------------------------------------------
 def parallel_compliance(mech, q_nom: list, X: np.ndarray, tool: np.ndarray | None,
                         elements) -> Compliance:

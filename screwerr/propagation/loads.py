@@ -33,7 +33,8 @@ from screwerr.errors import InputError
 
 __all__ = ["LoadsError", "KG_MM_S2_TO_N", "GRAVITY_MM_S2", "ExternalWrench", "LinkMass",
            "BodyMotion", "derivatives", "body_kinematics", "tool_motion", "payload_wrench",
-           "serial_jacobian", "serial_efforts", "forward_jacobian", "joint_rates",
+           "serial_jacobian", "serial_efforts", "serial_link_wrenches", "forward_jacobian",
+           "joint_rates",
            "parallel_efforts", "parallel_dynamics", "ParallelDynamics", "link_points"]
 
 KG_MM_S2_TO_N = 1e-3
@@ -350,6 +351,32 @@ def serial_efforts(chain, q, t_s=None, w_tool=None, links=None,
             Wb[:, k] += _spatial(F, M, pc)
     Wcum = np.cumsum(Wb[:, ::-1], axis=1)[:, ::-1]                # distal to each joint
     return -np.einsum("pin,pni->pn", S, Wcum)
+
+
+def serial_link_wrenches(chain, q, t_s=None, links=None, gravity=GRAVITY_MM_S2,
+                         inertial: bool = True) -> list:
+    """Per massive link of a serial chain ``(k, W (P, 6), pc (P, 3))``: the joint index
+    whose link it is, its gravity (+ d'Alembert) wrench in spatial form (moment about the
+    base origin, force; N*mm, N) and its cog (base frame, mm), as
+    :func:`serial_efforts` pairs them with the joint screws."""
+    if not links:
+        return []
+    q = np.asarray(q, dtype=float)
+    unknown = [k for k in links if k not in chain.joint_names]
+    if unknown:
+        raise ValueError(f"link masses for {', '.join(map(str, unknown))}: no such "
+                         f"joint (joints: {', '.join(chain.joint_names)})")
+    dyn = inertial and t_s is not None
+    names = list(links)
+    ks = [chain.joint_index(k) for k in names]
+    Xs = chain.slot_transforms(q, [chain.slots[k]["post"] for k in ks])
+    out = []
+    for j, (name, k) in enumerate(zip(names, ks)):
+        lm = _link_mass(links[name])
+        F, M, pc = _rigid_body_wrench(Xs[:, j], t_s, lm.mass, lm.cog, lm.inertia,
+                                      gravity, dyn)
+        out.append((k, _spatial(F, M, pc), pc))
+    return out
 
 
 # -- parallel --------------------------------------------------------------------------------
