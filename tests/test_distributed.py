@@ -550,7 +550,9 @@ def test_huge_sample_counts_start_at_once_with_little_client_memory(tmp_path, cl
         assert job.tasks.within(_rounds(plan)[0]) == range(len(job.tasks))
         ex.release(plan)
         t0 = time.monotonic()
-        while _screwerr_tasks(ex.client) and time.monotonic() - t0 < 30:
+        # the tasks already processing finish first: on workers that compile the kernels
+        # (a cold numba cache, as in CI) that is tens of seconds
+        while _screwerr_tasks(ex.client) and time.monotonic() - t0 < 180:
             time.sleep(0.1)
         assert _screwerr_tasks(ex.client) == {}
 
