@@ -542,37 +542,48 @@ def _compare(comp, els, p, f, node, rng, n_loads=3):
             assert abs(share - fe.get(tag, 0.0)) < TOL * total, (p, tag, share, fe.get(tag))
 
 
-@pytest.mark.parametrize("arm", ["puma", "rpr"])
-@pytest.mark.parametrize("shape", ["round", "rect"])
-def test_serial_arm_matches_fe(arm, shape):
-    """A D-H arm, links as beams (some rigid) and joint springs (some rigid), at several
-    configurations: screwerr's C equals the FE compliance."""
+def _dh_arm(arm, sec, beam_links, k, n_poses, seed):
+    """A D-H arm of test: (table, types, tool_xyz, chain, elements, q (n_poses, n)) with
+    the links ``beam_links`` as beams of ``sec`` and joint springs ``k`` (None: rigid)."""
     from types import SimpleNamespace as NS
 
     from screwerr.model.elastic import serial_elements
     from screwerr.model.mechanisms.serial import from_dh
-    from screwerr.propagation.compliance import serial_compliance
 
     if arm == "puma":
         table, types, tool_xyz = PUMA5, ["R"] * 6, [20.0, 10.0, 60.0]
-        k = [2e8, 1.5e8, None, 4e7, 3e7, 2e7]
-        beam_links = ["j1", "j3", "j4", "j5", "j6"]          # j2's link rigid
     else:
         table, types, tool_xyz = RPR, ["R", "P", "R"], [30.0, -20.0, 50.0]
-        k = [1e8, 5e4, 3e7]
-        beam_links = ["j1", "j2", "j3"]
     n = len(types)
-    sec = (round_section(40.0, E_STEEL, G_STEEL) if shape == "round"
-           else rect_section(30.0, 50.0, E_STEEL, G_STEEL, J=6.1e4))
     joints = [NS(name=f"j{i + 1}", type=ty, theta=row[0], d=row[1], a=row[2], alpha=row[3],
                  beta=row[4]) for i, (row, ty) in enumerate(zip(table, types))]
     chain = from_dh(joints, tool=NS(xyz=tool_xyz, rpy=[0.0, 0.0, 0.0]))
     els = serial_elements(chain, joints={f"j{i + 1}": k[i] for i in range(n) if k[i]},
                           beams=[(beam_links, _props(sec), "compliance.beams[0]")])
-    rng = np.random.default_rng(11)
-    q = rng.uniform(-1.5, 1.5, (5, n))
+    rng = np.random.default_rng(seed)
+    q = rng.uniform(-1.5, 1.5, (n_poses, n))
     if arm == "rpr":
-        q[:, 1] = rng.uniform(0.0, 100.0, 5)
+        q[:, 1] = rng.uniform(0.0, 100.0, n_poses)
+    return table, types, tool_xyz, chain, els, q, rng
+
+
+@pytest.mark.parametrize("arm", ["puma", "rpr"])
+@pytest.mark.parametrize("shape", ["round", "rect"])
+def test_serial_arm_matches_fe(arm, shape):
+    """A D-H arm, links as beams (some rigid) and joint springs (some rigid), at several
+    configurations: screwerr's C equals the FE compliance."""
+    from screwerr.propagation.compliance import serial_compliance
+
+    if arm == "puma":
+        k = [2e8, 1.5e8, None, 4e7, 3e7, 2e7]
+        beam_links = ["j1", "j3", "j4", "j5", "j6"]          # j2's link rigid
+    else:
+        k = [1e8, 5e4, 3e7]
+        beam_links = ["j1", "j2", "j3"]
+    n = len(k)
+    sec = (round_section(40.0, E_STEEL, G_STEEL) if shape == "round"
+           else rect_section(30.0, 50.0, E_STEEL, G_STEEL, J=6.1e4))
+    table, types, tool_xyz, chain, els, q, rng = _dh_arm(arm, sec, beam_links, k, 5, 11)
     comp = serial_compliance(chain, q, els)
     secs = [sec if f"j{i + 1}" in beam_links else None for i in range(n)]
     for p in range(q.shape[0]):
@@ -663,32 +674,18 @@ def test_serial_link_weights_deflect_the_tool_as_fe(arm):
     links' weights (serial_body_deflection) equals the FE model's, each link's weight a
     load at its cog node (the beam split there), by reciprocity the tool's rows of the
     influence of that node."""
-    from types import SimpleNamespace as NS
-
-    from screwerr.model.elastic import serial_elements
-    from screwerr.model.mechanisms.serial import from_dh
     from screwerr.propagation import loads as ld
     from screwerr.propagation.compliance import serial_body_deflection
 
     if arm == "puma":
-        table, types, tool_xyz = PUMA5, ["R"] * 6, [20.0, 10.0, 60.0]
         k = [2e8, 1.5e8, None, 4e7, 3e7, 2e7]
         beam_links = ["j1", "j2", "j3", "j4", "j6"]
     else:
-        table, types, tool_xyz = RPR, ["R", "P", "R"], [30.0, -20.0, 50.0]
         k = [1e8, 5e4, 3e7]
         beam_links = ["j1", "j2", "j3"]
-    n = len(types)
+    n = len(k)
     sec = round_section(40.0, E_STEEL, G_STEEL)
-    joints = [NS(name=f"j{i + 1}", type=ty, theta=row[0], d=row[1], a=row[2], alpha=row[3],
-                 beta=row[4]) for i, (row, ty) in enumerate(zip(table, types))]
-    chain = from_dh(joints, tool=NS(xyz=tool_xyz, rpy=[0.0, 0.0, 0.0]))
-    els = serial_elements(chain, joints={f"j{i + 1}": k[i] for i in range(n) if k[i]},
-                          beams=[(beam_links, _props(sec), "compliance.beams[0]")])
-    rng = np.random.default_rng(5)
-    q = rng.uniform(-1.5, 1.5, (4, n))
-    if arm == "rpr":
-        q[:, 1] = rng.uniform(0.0, 100.0, 4)
+    table, types, tool_xyz, chain, els, q, rng = _dh_arm(arm, sec, beam_links, k, 4, 5)
     # every link's mass, its cog somewhere off the axis (post frame of its joint)
     cogs = {i: rng.uniform(-40.0, 200.0, 3) for i in range(n)}
     links = {f"j{i + 1}": {"mass": 3.0 + i, "cog": cogs[i]} for i in range(n)}
