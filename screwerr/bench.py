@@ -331,10 +331,7 @@ def limbs_main(args) -> int:
                              f"{r['sample_poses'] / r['seconds_min']:.2g} |")
             lines.append("")
             print("\n".join(lines[-len(rows) - 5:]), flush=True)
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
-    (out / "bench-limbs.json").write_text(json.dumps(report, indent=2))
-    (out / "bench-limbs.md").write_text("\n".join(lines) + "\n")
+    _write_report(args.out, "bench-limbs", report, lines, echo=False)
     return 0
 
 
@@ -399,12 +396,20 @@ def loads_main(args) -> int:
                 lines.append(f"| {model} | {label} | {med:.3f} | {sp / med:.3g} | "
                              f"{med / base:.3f} |")
             print("\n".join(lines[-3:]), flush=True)
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
-    (out / "bench-loads.json").write_text(json.dumps(report, indent=2))
-    (out / "bench-loads.md").write_text("\n".join(lines) + "\n")
-    print("\n".join(lines))
+    _write_report(args.out, "bench-loads", report, lines)
     return 0
+
+
+def _write_report(out, stem: str, report: dict, lines: list[str], echo: bool = True) -> None:
+    """``<stem>.json`` (the report) and ``<stem>.md`` (the lines) into ``out``; the
+    table printed too (``echo``)."""
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / f"{stem}.json").write_text(json.dumps(report, indent=2))
+    text = "\n".join(lines) + "\n"
+    (out / f"{stem}.md").write_text(text)
+    if echo:
+        print(text)
 
 
 def _memory(tmp: Path, samples: int) -> float:
@@ -464,9 +469,6 @@ def main(argv=None) -> int:
               "peak_memory_mib": {str(k): v for k, v in mem.items()},
               "delta": {**delta_info, "results": delta_rows},
               "date": time.strftime("%Y-%m-%d")}
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
-    (out / "bench.json").write_text(json.dumps(report, indent=2))
     lines = [f"# screwerr benchmark ({report['date']}, {args.workers} workers, "
              f"{os.cpu_count()} CPUs)", "",
              f"Each row: the median of {args.repeats} timed runs (bench.json has the "
@@ -493,9 +495,7 @@ def main(argv=None) -> int:
         for r in delta_rows:
             lines.append(f"| {r['model']} | {r['sample_poses']:.0e} | {r['seconds']:.3f} | "
                          f"{r['rate']:.3g} | {r['ratio_to_baseline']:.3g} |")
-    text = "\n".join(lines) + "\n"
-    (out / "bench.md").write_text(text)
-    print(text)
+    _write_report(args.out, "bench", report, lines)
     return 0
 
 
@@ -655,9 +655,6 @@ def distributed_main(args) -> int:
               "cluster_start_s": start_s, "cluster_warm_up_s": warm_s,
               "empty_task_round_trip_s": latency, "results": rows,
               "versions": versions(), "date": time.strftime("%Y-%m-%d")}
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
-    (out / "bench-distributed.json").write_text(json.dumps(report, indent=2))
     lines = [f"# screwerr on a Dask LocalCluster ({report['date']}, {args.workers} "
              f"workers, {os.cpu_count()} CPUs)", "",
              f"Puma 560, {POSES} poses, exact model, sampling and per-pose statistics "
@@ -675,9 +672,7 @@ def distributed_main(args) -> int:
                      f"{r['compute_s_per_task']:.3f} | "
                      f"{r['client_merge_s_per_task']:.4f} | "
                      f"{r['overhead_s_per_task']:.4f} |")
-    text = "\n".join(lines) + "\n"
-    (out / "bench-distributed.md").write_text(text)
-    print(text)
+    _write_report(args.out, "bench-distributed", report, lines)
     return 0
 
 

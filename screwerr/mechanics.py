@@ -50,15 +50,6 @@ def _beams(comp) -> list:
     return [(b.link_list, b, b.label) for b in comp.beams]
 
 
-def _labelled(elems, labels: dict):
-    """Each joint/actuator element named after the config entry that gave its
-    stiffness (``compliance.joints.all``, ``compliance.joints.j2``)."""
-    for e in elems:
-        if e.name in labels and not hasattr(e, "sites"):
-            e.source = labels[e.name]
-    return elems
-
-
 def prepare_mechanics(cfg, plan_parts: dict) -> Mechanics | None:
     """The loads and compliance of a validated config (None without either key).
 
@@ -87,13 +78,14 @@ def prepare_mechanics(cfg, plan_parts: dict) -> Mechanics | None:
     if comp is not None:
         try:
             if chain is not None:
-                elems = _labelled(el.serial_elements(chain, comp.joint_stiffness,
-                                                     _beams(comp)), comp.joint_labels)
+                elems = el.serial_elements(chain, comp.joint_stiffness, _beams(comp),
+                                           joint_label=comp.joint_labels)
                 out.compliance = None if not len(elems) else cp.serial_compliance(
                     chain, prop.q, elems)
             else:
-                elems = _labelled(el.parallel_elements(prop.mech, comp.actuator_stiffness,
-                                                       _beams(comp)), comp.actuator_labels)
+                elems = el.parallel_elements(prop.mech, comp.actuator_stiffness,
+                                             _beams(comp),
+                                             actuator_label=comp.actuator_labels)
                 out.compliance = None if not len(elems) else cp.parallel_compliance(
                     prop.mech, prop.q_nom, prop.X, prop.mech.tool, elems)
         except PoseError as exc:
@@ -109,32 +101,32 @@ def prepare_mechanics(cfg, plan_parts: dict) -> Mechanics | None:
                       f"is rigid; leave compliance: out)", "compliance")
     if loads is not None:
         t = traj.t_s
+        g = np.asarray(loads.gravity, float)
         pay = loads.payload
         mass = float(pay.mass) if pay is not None else 0.0
+        random = pay is not None and pay.mass_dist is not None
         try:
             w_fixed, w_per_kg = ld.payload_wrench(
                 prop.nominal, t, mass, np.asarray(pay.cog, float) if pay else np.zeros(3),
-                pay.inertia_matrix() if pay else None, np.asarray(loads.gravity, float),
-                loads.inertial, _external(loads.wrench))
+                pay.inertia_matrix() if pay else None, g, loads.inertial,
+                _external(loads.wrench))
         except ValueError as exc:
             raise bad(str(exc), "loads.inertial" if loads.inertial else "loads") from None
         w_nom = w_fixed + mass * w_per_kg
         out.wrench = w_nom
         links = _links(loads)
         if chain is not None:
-            out.efforts = ld.serial_efforts(chain, prop.q, t, w_nom, links,
-                                            np.asarray(loads.gravity, float), loads.inertial)
+            out.efforts = ld.serial_efforts(chain, prop.q, t, w_nom, links, g,
+                                            loads.inertial)
             out.effort_columns = effort_columns(chain.joint_names, chain.joint_types)
         else:
             out.efforts = ld.parallel_efforts(prop, t_s=t, w_tool=w_nom, links=links,
-                                              gravity=np.asarray(loads.gravity, float),
-                                              inertial=loads.inertial)
+                                              gravity=g, inertial=loads.inertial)
             out.effort_columns = effort_columns(prop.mech.actuators,
                                                 prop.mech.actuator_types)
         corner = _corner_note(cfg.trajectory) if loads.inertial else None
         out.loads_record = {"payload_mass_kg": mass,
-                            "random_payload": bool(pay is not None and
-                                                   pay.mass_dist is not None),
+                            "random_payload": random,
                             "inertial": bool(loads.inertial),
                             "gravity_m_s2": [float(g) / 1000.0 for g in loads.gravity]}
         if corner:
@@ -142,13 +134,10 @@ def prepare_mechanics(cfg, plan_parts: dict) -> Mechanics | None:
         if out.compliance is not None:
             C = out.compliance.C
             params = plan_parts["params"]
-            random = pay is not None and pay.mass_dist is not None
             d_fixed = np.einsum("pij,pj->pi", C, w_fixed if random else w_nom)
             if chain is not None and links:
                 # the links' own weight (and inertia) deflects a serial arm too
-                bodies = ld.serial_link_wrenches(chain, prop.q, t, links,
-                                                 np.asarray(loads.gravity, float),
-                                                 loads.inertial)
+                bodies = ld.serial_link_wrenches(chain, prop.q, t, links, g, loads.inertial)
                 out.link_deflection = cp.serial_body_deflection(chain, prop.q, elems,
                                                                 bodies)
                 d_fixed = d_fixed + out.link_deflection

@@ -117,12 +117,10 @@ class Plan:
         """The columns of every block's values (S, P, C): the error columns of the
         model(s) (the totals, with loads and compliance)."""
         if self.model == "exact":
-            cols = list(COLUMNS)
-        elif self.model == "linear":
-            cols = [c + "_lin" for c in COLUMNS]
-        else:
-            cols = list(COLUMNS) + [c + "_lin" for c in COLUMNS]
-        return cols
+            return list(COLUMNS)
+        if self.model == "linear":
+            return [c + "_lin" for c in COLUMNS]
+        return list(COLUMNS) + [c + "_lin" for c in COLUMNS]
 
     @property
     def constant_columns(self) -> dict[str, np.ndarray]:
@@ -156,7 +154,7 @@ def prepare(cfg, *, samples: int | None = None, seed: int | None = None,
         traj = trajectory_from_config(cfg.trajectory, chain.joint_names, chain.joint_types,
                                       cfg.units, str(cfg.source_path))
         prop = SerialPropagator(chain, sources, traj.q)
-    pay = getattr(getattr(cfg, "loads", None), "payload", None)
+    pay = cfg.loads.payload if cfg.loads is not None else None
     if pay is not None and pay.mass_dist is not None:
         from screwerr.model.sources import payload
 

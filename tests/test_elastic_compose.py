@@ -27,21 +27,22 @@ def test_kernel_matches_numpy(seed, scale, random, both):
     dk = scale * rng.normal(size=(P, 6))
     mass = 5 + rng.normal(size=S)
     groups = [0, 8] if both else [0]
-    C = 8 * len(groups) + (8 if random else 0)
-    vals = np.zeros((S, P, C))
+    vals = np.zeros((S, P, 8 * len(groups)))
     for g in groups:
         vals[:, :, g:g + 8] = geo
     el = Elastic(d0, dk if random else None, 0 if random else None, 5.0)
     x = mass[:, None]
-    ops = el.operands(x, groups, 8 * len(groups) if random else -1)
+    ops = el.operands(x, groups)
     compose_rows(vals, 0, S, *ops)
     d = d0[None] + (mass[:, None, None] * dk[None] if random else 0.0)
     d = np.broadcast_to(d, (S, P, 6))
     want = compose(geo, d)
     for g in groups:
         np.testing.assert_allclose(vals[:, :, g:g + 8], want, rtol=1e-14, atol=1e-300)
-    if random:
-        el_cols = vals[:, :, 8 * len(groups):]
+    if random:              # the per-sample elastic columns of the cloud
+        from screwerr.products.elastic_stats import elastic_columns
+
+        el_cols = np.stack(list(elastic_columns(el, mass).values()), axis=-1)
         np.testing.assert_allclose(el_cols[..., [0, 1, 2, 4, 5, 6]], d, rtol=1e-15)
         np.testing.assert_allclose(el_cols[..., 3], np.linalg.norm(d[..., :3], axis=-1),
                                    rtol=1e-14)

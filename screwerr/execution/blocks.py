@@ -14,7 +14,7 @@ import numpy as np
 from numba import njit
 
 from screwerr.propagation import serial_kernels as kernels
-from screwerr.propagation.elastic import compose_rows, linear_finish_offset, linear_operands
+from screwerr.propagation.elastic import compose_rows, linear_finish_offset
 from screwerr.sampling import blocks as sampling
 from screwerr.statistics.streaming import scan_rows
 
@@ -44,96 +44,66 @@ def compute_block(plan, b: int, start: int, stop: int, out: np.ndarray | None = 
     if out is None:
         out = np.empty((n, prop.n_poses, len(plan.columns)))
     vals = out[:n]
-    el = elastic_operands(plan, x)
-    if plan.model == "linear" and prop.m and scan is not None and el[0].shape[0] and \
-            not el[1].shape[0]:
-        # a deterministic deflection folded into the first-order model (no extra pass)
-        _scanned_block(prop.linear, _linear_offset_scanned,
-                       lambda d: _linear_offset_work(plan, d), delta, vals, scan, el,
-                       extra=False)
-    elif plan.model == "linear" and prop.m and scan is not None:
-        _scanned_block(prop.linear, _linear_rows_scanned, prop.linear_work, delta, vals,
-                       scan, el)
-    elif plan.model == "exact" and not plan.parallel and prop.m and scan is not None:
-        if el[0].shape[0] and not el[1].shape[0]:
-            # a deterministic deflection: the exact chain against the shifted reference
-            def work(d):
-                return _exact_shifted_work(plan, d)
-
-            _scanned_block(lambda d, v: kernels.exact_rows(d, *work(d), v, _CHUNK),
-                           _exact_rows_scanned, work, delta, vals, scan, _NO_ELASTIC)
+    # the elastic deflection under load (screwerr.propagation.elastic): a deterministic
+    # one on a serial chain is composed exactly by the exact model itself, against a
+    # shifted reference; elsewhere compose_rows adds it to each error group
+    el = plan.elastic
+    fixed = el is not None and not el.random
+    ref = el.exact_reference(prop) if (fixed and not plan.parallel and prop.m
+                                       and plan.model != "linear") else None
+    ops = elastic_operands(plan, x, ref is not None)
+    if plan.model == "linear" and prop.m and scan is not None:
+        if fixed:          # the deflection folded into the first-order matrix: no pass
+            _scanned_block(prop.linear, _linear_offset_scanned,
+                           lambda d: _linear_offset_work(plan, d), delta, vals, scan, ops)
         else:
-            _scanned_block(prop.exact, _exact_rows_scanned, prop.exact_work, delta, vals,
-                           scan, el)
+            _scanned_block(prop.linear, _linear_rows_scanned,
+                           lambda d: prop.linear_work(d) + ops, delta, vals, scan, ops)
+    elif plan.model == "exact" and not plan.parallel and prop.m and scan is not None:
+        _scanned_block(lambda d, v: prop.exact(d, v, ref), _exact_rows_scanned,
+                       lambda d: prop.exact_work(d, ref) + ops, delta, vals, scan, ops)
     else:
-        shifted = (el[0].shape[0] and not el[1].shape[0] and not plan.parallel and prop.m
-                   and plan.model != "linear")
-        if shifted:                    # the serial exact columns composed exactly
-            kernels.exact_rows(delta, *_exact_shifted_work(plan, delta),
-                               _contiguous(prop, vals, 0), _CHUNK)
-            _uncontiguous(prop, vals, 0)
-            el = el[:3] + (np.array([8], np.int64),) + el[4:] if plan.model == "both" \
-                else _NO_ELASTIC
+        exact = prop.exact if ref is None else (lambda d, v: prop.exact(d, v, ref))
         if plan.model == "both":
-            if not shifted:
-                prop.exact(delta, vals[:, :, :8])
+            exact(delta, vals[:, :, :8])
             prop.linear(delta, vals[:, :, 8:16])
-        elif not shifted:
-            (prop.exact if plan.model == "exact" else prop.linear)(delta, vals[:, :, :8])
-        if el[0].shape[0]:
-            compose_rows(vals, 0, n, *el)
+        else:
+            (exact if plan.model == "exact" else prop.linear)(delta, vals[:, :, :8])
+        if ops[0].shape[0]:
+            compose_rows(vals, 0, n, *ops)
         if scan is not None:
             scan.rows(0, n)
     return x, vals
 
 
-def _exact_shifted_work(plan, delta: np.ndarray) -> tuple:
-    """:meth:`SerialPropagator.exact_work` with the reference shifted by the deterministic
-    deflection (:meth:`~screwerr.propagation.elastic.Elastic.exact_reference`)."""
-    return plan.elastic.exact_work(plan.propagator, delta)
+_NO_ELASTIC = (np.zeros((0, 6)), np.zeros((0, 6)), np.zeros(0), np.zeros(0, np.int64))
 
 
-def _contiguous(prop, vals: np.ndarray, c: int) -> np.ndarray:
-    """Columns ``c .. c + 8`` of vals as a C-contiguous array for the compiled model:
-    the view itself where it is one, else this thread's work array."""
-    v = vals[:, :, c:c + 8]
-    return v if v.flags.c_contiguous else prop.scratch("shifted_out", v.shape)
-
-
-def _uncontiguous(prop, vals: np.ndarray, c: int) -> None:
-    v = vals[:, :, c:c + 8]
-    if not v.flags.c_contiguous:
-        v[...] = prop.scratch("shifted_out", v.shape)
-
-
-_NO_ELASTIC = (np.zeros((0, 6)), np.zeros((0, 6)), np.zeros(0), np.zeros(0, np.int64), -1)
-
-
-def elastic_operands(plan, x) -> tuple:
+def elastic_operands(plan, x, exact_composed: bool = False) -> tuple:
     """The operands of :func:`compose_rows` for a block's parameters ``x`` (the elastic
-    deflection under load, :mod:`screwerr.propagation.elastic`), or empty ones."""
-    el = getattr(plan, "elastic", None)
-    if el is None:
+    deflection under load, :mod:`screwerr.propagation.elastic`): every error group of
+    the run, but the exact one where the exact model composes it itself
+    (``exact_composed``); empty ones where there is nothing to compose."""
+    el = plan.elastic
+    groups = {"exact": [0], "linear": [0], "both": [0, 8]}[plan.model]
+    if exact_composed and plan.model != "linear":
+        groups = groups[1:]
+    if el is None or not groups:
         return _NO_ELASTIC
-    groups = [0, 8] if plan.model == "both" else [0]
-    return el.operands(x, groups, -1)
+    return el.operands(x, groups)
 
 
 def _linear_offset_work(plan, delta: np.ndarray) -> tuple:
     """:meth:`Propagator.linear_work` with ``B`` carrying the composition with the
-    deterministic deflection (:func:`~screwerr.propagation.elastic.linear_operands`, made
-    once per plan and matrix), then the deflection."""
+    deterministic deflection (:meth:`~screwerr.propagation.elastic.Elastic.linear_matrix`),
+    then the deflection."""
     A, T, B, G = plan.propagator.linear_work(delta)
     el = plan.elastic
-    cache = getattr(el, "_linear", None)
-    if cache is None or cache[0] is not B:
-        cache = (B, linear_operands(el, B), np.ascontiguousarray(el.d_nominal))
-        el._linear = cache
-    return A, T, cache[1], G, cache[2]
+    return A, T, el.linear_matrix(B), G, el.d_nominal
 
 
 def _scanned_block(model, scanned, work, delta: np.ndarray, vals: np.ndarray,
-                   scan, el, extra: bool = True) -> None:
+                   scan, ops) -> None:
     """A model on a block and its statistics scan in one compiled call (``scanned``, on
     the operands ``work(delta)``), each chunk scanned while in cache: the GIL is taken
     once per block, not once per chunk and kernel (each hand-over costs tens of
@@ -142,20 +112,17 @@ def _scanned_block(model, scanned, work, delta: np.ndarray, vals: np.ndarray,
     args = scan.compiled_rows()
     if args is None:
         model(delta, vals[:, :, :8])
-        if el[0].shape[0]:
-            compose_rows(vals, 0, vals.shape[0], *el)
+        if ops[0].shape[0]:
+            compose_rows(vals, 0, vals.shape[0], *ops)
         scan.rows(0, vals.shape[0])
         return
-    if extra:
-        scanned(delta, *work(delta), vals, _CHUNK, args, *el)
-    else:
-        scanned(delta, *work(delta), vals, _CHUNK, args)
+    scanned(delta, *work(delta), vals, _CHUNK, args)
     scan.rows_done()
 
 
 @njit(cache=True, nogil=True)
-def _linear_rows_scanned(delta, A, T, B, G, vals, chunk, args, d0, dk, mass, groups,
-                         el_col):  # pragma: no cover
+def _linear_rows_scanned(delta, A, T, B, G, d0, dk, mass, groups, vals, chunk,
+                         args):  # pragma: no cover
     """:func:`kernels.linear_rows`, each chunk composed with the elastic deflection
     (:func:`compose_rows`, where ``d0`` is not empty) and scanned into the statistics
     (:func:`~screwerr.statistics.streaming.scan_rows`) while in cache."""
@@ -164,7 +131,7 @@ def _linear_rows_scanned(delta, A, T, B, G, vals, chunk, args, d0, dk, mass, gro
         i1 = min(vals.shape[0], i0 + chunk)
         kernels.linear_chunk(T, B, G, vals, i0, i1)
         if d0.shape[0]:
-            compose_rows(vals, i0, i1, d0, dk, mass, groups, el_col)
+            compose_rows(vals, i0, i1, d0, dk, mass, groups)
         scan_rows(args, i0, i1)
 
 
@@ -182,16 +149,16 @@ def _linear_offset_scanned(delta, A, T, B, G, d, vals, chunk, args):  # pragma: 
 
 
 @njit(cache=True, nogil=True)
-def _exact_rows_scanned(delta, W, tw, consts, prog, F, nom, jtype, R0, p0, vals, chunk,
-                        args, d0, dk, mass, groups, el_col):  # pragma: no cover
-    """:func:`kernels.exact_rows`, each chunk composed with the elastic deflection and
-    scanned into the statistics while in cache."""
+def _exact_rows_scanned(delta, W, tw, consts, prog, F, nom, jtype, R0, p0, d0, dk, mass,
+                        groups, vals, chunk, args):  # pragma: no cover
+    """:func:`kernels.exact_rows`, each chunk composed with the elastic deflection (where
+    ``d0`` is not empty) and scanned into the statistics while in cache."""
     kernels.exact_factors(delta, W, tw, consts, prog, F)
     for i0 in range(0, vals.shape[0], chunk):
         i1 = min(vals.shape[0], i0 + chunk)
         kernels.serial_exact(F[i0:i1], nom, jtype, R0, p0, vals[i0:i1])
         if d0.shape[0]:
-            compose_rows(vals, i0, i1, d0, dk, mass, groups, el_col)
+            compose_rows(vals, i0, i1, d0, dk, mass, groups)
         scan_rows(args, i0, i1)
 
 

@@ -211,25 +211,33 @@ def _beams(links: dict[str, list[LinkSite]], beams) -> list[BeamElement]:
     return out
 
 
+def _label(label: str | Mapping, name: str) -> str:
+    """The config entry an element came from: one label, or a label per name."""
+    return label if isinstance(label, str) else label.get(name, "compliance")
+
+
 def serial_elements(chain: SerialChain, joints: Mapping | None = None, beams=None, *,
-                    joint_label: str = "compliance.joints") -> Elements:
+                    joint_label: str | Mapping = "compliance.joints") -> Elements:
     """Elements of a serial chain.
 
     joints: ``{joint name | "all": k}``; beams: ``[(link names | "all", props, label)]``
-    with props a mapping or object with E, G, A, Iy, Iz, J.  Unknown names: KeyError.
+    with props a mapping or object with E, G, A, Iy, Iz, J; joint_label: the config entry
+    of the springs, one label or ``{joint name: label}``.  Unknown names: KeyError.
     """
     ks = _expand(joints or {}, list(chain.joint_names), "joint")
     items = []
     for k, name in enumerate(chain.joint_names):
         if name in ks and np.isfinite(ks[name]):
             jt = chain.joint_types[k]
-            items.append(JointElement(name, joint_label, [(0, chain.slots[k]["post"])],
+            items.append(JointElement(name, _label(joint_label, name),
+                                      [(0, chain.slots[k]["post"])],
                                       SCREW["wz" if jt == "R" else "vz"], ks[name], jt))
     return Elements(items + _beams(_links(chain), beams))
 
 
 def parallel_elements(mech: ParallelMechanism, actuators: Mapping | None = None, beams=None,
-                      *, actuator_label: str = "compliance.actuators") -> Elements:
+                      *, actuator_label: str | Mapping = "compliance.actuators"
+                      ) -> Elements:
     """Elements of a parallel mechanism: actuators ``{name | "all": k}`` (every limb the
     actuator drives), beams as :func:`serial_elements` on ``mech.links``."""
     ks = _expand(actuators or {}, list(mech.actuators), "actuator")
@@ -237,6 +245,7 @@ def parallel_elements(mech: ParallelMechanism, actuators: Mapping | None = None,
     for a, jt in zip(mech.actuators, mech.actuator_types):
         if a in ks and np.isfinite(ks[a]):
             tg = mech.actuation[a]
-            items.append(JointElement(a, actuator_label, [(t.limb, t.slot) for t in tg],
+            items.append(JointElement(a, _label(actuator_label, a),
+                                      [(t.limb, t.slot) for t in tg],
                                       np.asarray(tg[0].xi, float), ks[a], jt))
     return Elements(items + _beams(_links(mech), beams))

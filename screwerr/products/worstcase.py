@@ -246,24 +246,19 @@ def _exact_at(prop, delta: np.ndarray, col: int, deflection=None,
     with ``deflection`` (P, 6) the total with that elastic deflection at each pose (a
     serial chain's deterministic deflection ``elastic`` composed exactly, as in the run:
     against its shifted reference)."""
-    from screwerr.propagation import serial_kernels
     from screwerr.propagation.elastic import compose
+    from screwerr.propagation.serial import SerialPropagator
 
     P = delta.shape[0]
     ex = np.empty(P)
-    shifted = (elastic is not None and not elastic.random and prop.m
-               and hasattr(prop, "exact_work"))
+    ref = (elastic.exact_reference(prop) if elastic is not None and not elastic.random
+           and isinstance(prop, SerialPropagator) else None)
     for k0 in range(0, P, 128):
         k1 = min(P, k0 + 128)
         d = np.ascontiguousarray(delta[k0:k1])
-        if shifted:
-            vals = np.empty((k1 - k0, prop.n_poses, serial_kernels.N_OUT))
-            serial_kernels.exact_rows(d, *elastic.exact_work(prop, d), vals,
-                                      serial_kernels.CHUNK)
-        else:
-            vals = prop.exact(d)
+        vals = prop.exact(d) if ref is None else prop.exact(d, reference=ref)
         rows = vals[np.arange(k1 - k0), np.arange(k0, k1), :8]
-        if deflection is not None and not shifted:
+        if deflection is not None and ref is None:
             rows = compose(rows, deflection[k0:k1])
         ex[k0:k1] = rows[:, col]
     return ex

@@ -55,16 +55,17 @@ class Elastic:
             return self.d_fixed
         return self.d_fixed + self.mass * self.d_per_kg
 
-    def operands(self, x: np.ndarray | None, groups, el_col: int) -> tuple:
-        """The operands of :func:`compose_rows` after the model's columns: ``(d0, dk,
-        mass, groups, el_col)`` for sampled parameters ``x`` (S, n_params)."""
+    def operands(self, x: np.ndarray | None, groups) -> tuple:
+        """The operands of :func:`compose_rows` after the rows: ``(d0, dk, mass,
+        groups)`` for sampled parameters ``x`` (S, n_params), composing the error groups
+        starting at the columns ``groups``."""
         if self.random:
             mass = np.ascontiguousarray(x[:, self.mass_param])
             dk = self.d_per_kg
         else:
             mass, dk = np.zeros(0), np.zeros((0, 6))
         return (np.ascontiguousarray(self.d_fixed if self.random else self.d_nominal),
-                np.ascontiguousarray(dk), mass, np.asarray(groups, np.int64), int(el_col))
+                np.ascontiguousarray(dk), mass, np.asarray(groups, np.int64))
 
     def exact_reference(self, prop) -> tuple:
         """The serial exact model's reference with a deterministic deflection composed:
@@ -84,13 +85,13 @@ class Elastic:
             self._exact = cache
         return cache[1:]
 
-    def exact_work(self, prop, delta: np.ndarray) -> tuple:
-        """:meth:`SerialPropagator.exact_work` with the shifted reference of
-        :meth:`exact_reference`: the operands of ``serial_kernels.exact_rows`` whose errors
-        are the totals with this (deterministic) deflection."""
-        work = prop.exact_work(delta)
-        nom, R0, p0 = self.exact_reference(prop)
-        return work[:5] + (nom, work[6], R0, p0)
+    def linear_matrix(self, B: np.ndarray) -> np.ndarray:
+        """:func:`linear_operands` of the first-order matrix ``B`` (made once per matrix)."""
+        cache = getattr(self, "_linear", None)
+        if cache is None or cache[0] is not B:
+            cache = (B, linear_operands(self, B))
+            self._linear = cache
+        return cache[1]
 
     def __getstate__(self) -> dict:
         state = dict(self.__dict__)
@@ -132,18 +133,15 @@ def compose(geo: np.ndarray, d: np.ndarray) -> np.ndarray:
 
 
 @njit(cache=True, nogil=True)
-def compose_rows(vals, i0, i1, d0, dk, mass, groups, el_col):  # pragma: no cover
+def compose_rows(vals, i0, i1, d0, dk, mass, groups):  # pragma: no cover
     """Rows ``i0:i1`` of vals (S, P, C): each 8-column error group starting at a column
     of ``groups`` becomes the total with the deflection ``d0[p] + mass[s] dk[p]``
-    (``dk`` empty: ``d0`` alone); with ``el_col >= 0`` the deflection's eight columns are
-    written there."""
+    (``dk`` empty: ``d0`` alone)."""
     for g in groups:
         if dk.shape[0] == 0:
             _compose_fixed(vals, i0, i1, d0, g)
         else:
             _compose_random(vals, i0, i1, d0, dk, mass, g)
-    if el_col >= 0 and dk.shape[0] > 0:
-        _deflection(vals, i0, i1, d0, dk, mass, el_col)
 
 
 @njit(cache=True, nogil=True, inline="always")
@@ -185,16 +183,6 @@ def _compose_random(vals, i0, i1, d0, dk, mass, g):  # pragma: no cover
             _total(vals, s, p, g, d0[p, 0] + m * dk[p, 0], d0[p, 1] + m * dk[p, 1],
                    d0[p, 2] + m * dk[p, 2], d0[p, 3] + m * dk[p, 3],
                    d0[p, 4] + m * dk[p, 4], d0[p, 5] + m * dk[p, 5])
-
-
-@njit(cache=True, nogil=True)
-def _deflection(vals, i0, i1, d0, dk, mass, c):  # pragma: no cover
-    for s in range(i0, i1):
-        m = mass[s]
-        for p in range(vals.shape[1]):
-            _put(vals, s, p, c, d0[p, 0] + m * dk[p, 0], d0[p, 1] + m * dk[p, 1],
-                 d0[p, 2] + m * dk[p, 2], d0[p, 3] + m * dk[p, 3],
-                 d0[p, 4] + m * dk[p, 4], d0[p, 5] + m * dk[p, 5])
 
 
 def linear_operands(el: Elastic, B: np.ndarray) -> np.ndarray:

@@ -332,23 +332,8 @@ def serial_efforts(chain, q, t_s=None, w_tool=None, links=None,
         w_tool = np.broadcast_to(np.asarray(w_tool, float), (P, 6))
         p = chain.forward(q)[:, :3, 3]
         Wb[:, n - 1] += _spatial(w_tool[:, :3], w_tool[:, 3:], p)
-    if links:
-        dyn = inertial and t_s is not None
-        unknown = [k for k in links if k not in chain.joint_names]
-        if unknown:
-            raise LoadsError(f"link masses for {', '.join(map(str, unknown))}: no such "
-                             f"joint (joints: {', '.join(chain.joint_names)})")
-        names = list(links)
-        ks = [chain.joint_index(k) for k in names]
-        Xs = chain.slot_transforms(q, [chain.slots[k]["post"] for k in ks])
-        for j, (name, k) in enumerate(zip(names, ks)):
-            lm = _link_mass(links[name])
-            if lm.cog is not None and np.shape(lm.cog) != (3,):
-                raise LoadsError(f"link {name}: the cog of a serial link is (x, y, z) in "
-                                 f"the joint's frame, got {lm.cog!r}")
-            F, M, pc = _rigid_body_wrench(Xs[:, j], t_s, lm.mass, lm.cog, lm.inertia,
-                                          gravity, dyn)
-            Wb[:, k] += _spatial(F, M, pc)
+    for k, W, _pc in serial_link_wrenches(chain, q, t_s, links, gravity, inertial):
+        Wb[:, k] += W
     Wcum = np.cumsum(Wb[:, ::-1], axis=1)[:, ::-1]                # distal to each joint
     return -np.einsum("pin,pni->pn", S, Wcum)
 
@@ -364,7 +349,7 @@ def serial_link_wrenches(chain, q, t_s=None, links=None, gravity=GRAVITY_MM_S2,
     q = np.asarray(q, dtype=float)
     unknown = [k for k in links if k not in chain.joint_names]
     if unknown:
-        raise ValueError(f"link masses for {', '.join(map(str, unknown))}: no such "
+        raise LoadsError(f"link masses for {', '.join(map(str, unknown))}: no such "
                          f"joint (joints: {', '.join(chain.joint_names)})")
     dyn = inertial and t_s is not None
     names = list(links)
@@ -373,6 +358,9 @@ def serial_link_wrenches(chain, q, t_s=None, links=None, gravity=GRAVITY_MM_S2,
     out = []
     for j, (name, k) in enumerate(zip(names, ks)):
         lm = _link_mass(links[name])
+        if lm.cog is not None and np.shape(lm.cog) != (3,):
+            raise LoadsError(f"link {name}: the cog of a serial link is (x, y, z) in "
+                             f"the joint's frame, got {lm.cog!r}")
         F, M, pc = _rigid_body_wrench(Xs[:, j], t_s, lm.mass, lm.cog, lm.inertia,
                                       gravity, dyn)
         out.append((k, _spatial(F, M, pc), pc))

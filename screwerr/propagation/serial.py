@@ -191,33 +191,40 @@ class SerialPropagator(Propagator):
         """Per-sample fixed factors by numpy products and ``lie.exp_se3``: (S, n + 1, 4, 4)."""
         return self.program.perturbed_factors_reference(delta)
 
-    def exact(self, delta: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
-        """Exact errors, delta (S, m) -> (S, P, 8) (one compiled call)."""
+    def exact(self, delta: np.ndarray, out: np.ndarray | None = None,
+              reference: tuple | None = None) -> np.ndarray:
+        """Exact errors, delta (S, m) -> (S, P, 8) (one compiled call); against the nominal
+        tool poses, or ``reference`` ``(nom, R0, p0)`` (another reference, with its
+        :func:`kernels.nominal_tiles`: a deflection composed, see
+        :meth:`~screwerr.propagation.elastic.Elastic.exact_reference`)."""
         if out is None:
             out = np.empty((delta.shape[0], self.n_poses, kernels.N_OUT))
         # the kernel writes C-contiguous rows (one compiled version): a view such as the
         # exact columns of model "both" gets them through a work array
         dst = out if out.flags.c_contiguous else self.scratch("exact_out", out.shape)
         if not self.m:
+            nom, R0, p0 = reference or (self._nom, self.R0, self.p0)
             F = self.perturbed_factors(delta)
-            kernels.serial_exact(F, self._nom, self.jtype, self.R0, self.p0, dst)
+            kernels.serial_exact(F, nom, self.jtype, R0, p0, dst)
         else:
             delta = np.ascontiguousarray(delta, dtype=np.float64)
-            kernels.exact_rows(delta, *self.exact_work(delta), dst, kernels.CHUNK)
+            kernels.exact_rows(delta, *self.exact_work(delta, reference), dst,
+                               kernels.CHUNK)
         if dst is not out:
             out[...] = dst
         return out
 
-    def exact_work(self, delta: np.ndarray) -> tuple:
+    def exact_work(self, delta: np.ndarray, reference: tuple | None = None) -> tuple:
         """The operands of :func:`kernels.exact_rows` for ``delta`` (S, m), m > 0:
         ``(W, tw, consts, prog, F)`` of the factor program (``tw = delta @ W``) with this
         thread's work arrays, and ``(nom, jtype, R0, p0)`` of the chain (``nom`` the
-        per-pose tables of :func:`kernels.nominal_tiles`)."""
+        per-pose tables of :func:`kernels.nominal_tiles`; ``reference`` ``(nom, R0, p0)``
+        instead of the nominal ones)."""
         fp, S = self.program, delta.shape[0]
         tw = self.scratch("tw", (S, fp._n_inserts * 6))
         F = self.scratch("F", (S, len(self.chain.pieces), 3, 4))
-        return (fp._W, tw, fp._consts, fp._prog, F, self._nom, self.jtype, self.R0,
-                self.p0)
+        nom, R0, p0 = reference or (self._nom, self.R0, self.p0)
+        return (fp._W, tw, fp._consts, fp._prog, F, nom, self.jtype, R0, p0)
 
     def exact_reference(self, delta: np.ndarray) -> np.ndarray:
         """Exact errors by plain 4x4 products and ``lie.log``: the kernel's test oracle."""
