@@ -551,8 +551,9 @@ def test_huge_sample_counts_start_at_once_with_little_client_memory(tmp_path, cl
         ex.release(plan)
         t0 = time.monotonic()
         # the tasks already processing finish first: on workers that compile the kernels
-        # (a cold numba cache, as in CI) that is tens of seconds
-        while _screwerr_tasks(ex.client) and time.monotonic() - t0 < 180:
+        # of this plan (a cold numba cache, as in CI: uint32 histogram counters for 1e12
+        # samples) that took over 180 s in two of five fresh clones
+        while _screwerr_tasks(ex.client) and time.monotonic() - t0 < 600:
             time.sleep(0.1)
         assert _screwerr_tasks(ex.client) == {}
 
