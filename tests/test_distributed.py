@@ -549,11 +549,14 @@ def test_huge_sample_counts_start_at_once_with_little_client_memory(tmp_path, cl
         assert job.tasks[len(job.tasks) - 1][1] == -(-10**12 // 1024)
         assert job.tasks.within(_rounds(plan)[0]) == range(len(job.tasks))
         ex.release(plan)
-        t0 = time.monotonic()
-        # the tasks already processing finish first: on workers that compile the kernels
-        # of this plan (a cold numba cache, as in CI: uint32 histogram counters for 1e12
-        # samples) that took over 180 s in two of five fresh clones
-        while _screwerr_tasks(ex.client) and time.monotonic() - t0 < 600:
+        t0 = quiet = time.monotonic()
+        # the tasks already processing finish first, and a cancelled task the worker was
+        # still warming up for (compiling on a cold numba cache, as in CI) can show up on
+        # the scheduler again as processing until it ends: wait until it has stayed empty
+        # for 3 s (seen in a fresh clone: an empty poll, then the task back)
+        while time.monotonic() - quiet < 3 and time.monotonic() - t0 < 600:
+            if _screwerr_tasks(ex.client):
+                quiet = time.monotonic()
             time.sleep(0.1)
         assert _screwerr_tasks(ex.client) == {}
 
